@@ -23,6 +23,7 @@ import numpy as np
 
 import sketchsoup_nb as ss
 from sketchsoup_nb.datasets import synthetic_sketches
+from sketchsoup_nb.sketch._blend import PNG_PARAMS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -54,7 +55,7 @@ def floor_fns(images):
 
     def frame_png():
         img = (frame() * 255).astype(np.uint8)
-        return cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, 1])[1]
+        return cv2.imencode(".png", img, PNG_PARAMS)[1]
 
     return frame, frame_png
 
@@ -81,7 +82,12 @@ def ghosting(kinds, size=256, pairs=((1, 2), (2, 3), (3, 4))):
     for kind in kinds:
         data = synthetic_sketches(kind, views=6, seed=0, size=size)
         space = ss.register(data.images)
-        fr = {(k, m): [] for k in (0.0, 2.0) for m in ("mass", "pixels")}
+        fr = {
+            (k, where, m): []
+            for k in (0.0, 2.0)
+            for where in ("mid", "off")
+            for m in ("mass", "pixels")
+        }
         for i, j in pairs:
             # Every model edge point drawn in both views (creases and the
             # silhouettes of smooth parts alike), halfway between its two
@@ -93,16 +99,25 @@ def ghosting(kinds, size=256, pairs=((1, 2), (2, 3), (3, 4))):
                 if 0 <= x < size and 0 <= y < size:
                     truth[y, x] = 0
             dist = cv2.distanceTransform(truth, cv2.DIST_L2, 5)
-            w = np.zeros(space.n)
-            w[i] = w[j] = 0.5
             far = dist > 3.0 * size / 256
-            for k in (0.0, 2.0):
-                blend = space.render(w, k=k)
-                ink = 1.0 - blend
-                # Share of the ink mass that is far from the truth, and (the
-                # cruder count) of the pixels darker than 0.5.
-                fr[(k, "mass")].append(float((ink * far).sum() / ink.sum()))
-                fr[(k, "pixels")].append(float(far[blend < 0.5].mean()))
+            # At the exact midpoint the blending function must break a tie
+            # (the first branch goes to one sketch, here the lower index);
+            # "off" averages the two points 0.05 to either side, where it
+            # does not.
+            for where, cs in (("mid", [(0.5, 0.5)]), ("off", [(0.55, 0.45), (0.45, 0.55)])):
+                for k in (0.0, 2.0):
+                    mass, pixels = [], []
+                    for ci, cj in cs:
+                        w = np.zeros(space.n)
+                        w[i], w[j] = ci, cj
+                        blend = space.render(w, k=k)
+                        ink = 1.0 - blend
+                        # Share of the ink mass that is far from the truth, and
+                        # (the cruder count) of the pixels darker than 0.5.
+                        mass.append(float((ink * far).sum() / ink.sum()))
+                        pixels.append(float(far[blend < 0.5].mean()))
+                    fr[(k, where, "mass")].append(np.mean(mass))
+                    fr[(k, where, "pixels")].append(np.mean(pixels))
         out[kind] = {k: float(np.mean(v)) for k, v in fr.items()}
     return out
 
@@ -126,13 +141,15 @@ def main(argv=None):
         print(lines[-1], flush=True)
     g = ghosting(["car"] if args.quick else ["mug", "car", "lamp"])
     glines = [
-        "| kind | ink mass far, k=0 | k=2 | dark pixels far, k=0 | k=2 |",
-        "|---|---|---|---|---|",
+        "| kind | ink mass far, k=0 | k=2 | dark pixels far, k=0 | k=2 "
+        "| off-centre ink mass far, k=0 | k=2 |",
+        "|---|---|---|---|---|---|---|",
     ]
     for kind, fr in g.items():
         glines.append(
-            f"| {kind} | {fr[(0.0, 'mass')]:.3f} | {fr[(2.0, 'mass')]:.3f} "
-            f"| {fr[(0.0, 'pixels')]:.3f} | {fr[(2.0, 'pixels')]:.3f} |"
+            f"| {kind} | {fr[(0.0, 'mid', 'mass')]:.3f} | {fr[(2.0, 'mid', 'mass')]:.3f} "
+            f"| {fr[(0.0, 'mid', 'pixels')]:.3f} | {fr[(2.0, 'mid', 'pixels')]:.3f} "
+            f"| {fr[(0.0, 'off', 'mass')]:.3f} | {fr[(2.0, 'off', 'mass')]:.3f} |"
         )
         print(glines[-1], flush=True)
     text = "\n".join(
@@ -142,7 +159,7 @@ def main(argv=None):
             f"`python benchmarks/render.py{' --quick' if args.quick else ''}` "
             f"({time.strftime('%Y-%m-%d')}, 2 cores). Median ms per frame, 3 contributing "
             "sketches; floor = three bare cv2.remap calls plus a weighted sum (plus one PNG "
-            "encode) at that size, same run.",
+            "encode with the same PNG settings) at that size, same run.",
             "",
             *lines,
             "",
@@ -151,7 +168,11 @@ def main(argv=None):
             "(midpoints of the two projections of every model edge point drawn in both views), "
             "and the share of "
             "pixels darker than 0.5 that are that far (this count favours k = 0, whose ghosts "
-            "are faint enough to drop under the threshold). Lower is better.",
+            "are faint enough to drop under the threshold). Lower is better. At the exact "
+            "midpoint the two contributions tie and the blending function's first branch goes "
+            "to the lower-indexed view, so k = 2 shows mostly that view where confidence is "
+            "low; the off-centre columns average the points 0.05 to either side (c = 0.55 / "
+            "0.45 and 0.45 / 0.55), where no tie is broken.",
             "",
             *glines,
             "",

@@ -23,6 +23,19 @@ PIVOT = 2.0 / 3.0
 A_RANGE = (1e-3, 1e4)
 
 
+#: PNG settings for frames: no row filter and the run-length strategy, the
+#: fastest encode here for sparse line drawings (2.5x faster than the
+#: adaptive filters) and within 5 % of their size.
+PNG_PARAMS = [
+    cv2.IMWRITE_PNG_COMPRESSION,
+    1,
+    cv2.IMWRITE_PNG_STRATEGY,
+    cv2.IMWRITE_PNG_STRATEGY_RLE,
+    cv2.IMWRITE_PNG_FILTER,
+    cv2.IMWRITE_PNG_FILTER_NONE,
+]
+
+
 def blend_constants(a):
     """m1, n1, m2, n2 of section 4.2 for steepness ``a`` (array or scalar).
 
@@ -72,103 +85,168 @@ class Renderer:
         N - 2, the score normalisation (section 4.2).
     field_scale : float
         Resolution of the stored fields relative to the sketches.
+
+    A frame costs, per contributing sketch, a few remaps at low resolution
+    (the inversion of its generalised warp and the transport of its alpha),
+    one resize of its backward map and one full-resolution remap of its ink;
+    then one weighted sum and a histogram for the contrast.
     """
+
+    #: Steps of the alpha table in c (rows) and conf (columns).
+    TABLE = 256
 
     def __init__(self, images, fields, confidences, n_scores, *, field_scale=0.25):
         self.images = [np.ascontiguousarray(im, np.float32) for im in images]
+        self.inks = [np.ascontiguousarray(1.0 - im, np.float32) for im in self.images]
         self.n = len(images)
         h, w = self.images[0].shape
         self.shape = (h, w)
         self.low = (max(8, int(round(h * field_scale))), max(8, int(round(w * field_scale))))
         lh, lw = self.low
         self._sx, self._sy = w / lw, h / lh
+        # Low-resolution displacements in low-resolution pixel units, as x and
+        # y planes (two one-channel remaps are faster than one two-channel).
         self.fields = {}
         self.conf = {}
         for i in range(self.n):
             for j in range(self.n):
                 if i == j:
                     continue
-                f = fields(i, j)
-                low = cv2.resize(f, (lw, lh), interpolation=cv2.INTER_AREA)
-                # Store the displacement in low-resolution pixel units.
-                low[..., 0] /= self._sx
-                low[..., 1] /= self._sy
-                self.fields[(i, j)] = low
+                f = cv2.resize(fields(i, j), (lw, lh), interpolation=cv2.INTER_AREA)
+                self.fields[(i, j)] = (
+                    np.ascontiguousarray(f[..., 0] / self._sx),
+                    np.ascontiguousarray(f[..., 1] / self._sy),
+                )
                 c = confidences(i, j)
                 self.conf[(i, j)] = cv2.resize(c, (lw, lh), interpolation=cv2.INTER_AREA)
         self.n_scores = n_scores
         ys, xs = np.mgrid[0:lh, 0:lw].astype(np.float32)
-        self._lgrid = np.dstack([xs, ys])
-        self._scale = np.array([self._sx, self._sy], np.float32)
+        self._gx, self._gy = xs, ys
         # Pixel centres: low-res x_l sits at full-res (x_l + 0.5) * s - 0.5.
-        self._offset = 0.5 * self._scale - 0.5
+        self._off = (0.5 * self._sx - 0.5, 0.5 * self._sy - 0.5)
         self.ink_level = [self._ink_level(im) for im in self.images]
+        self._tables = {}
 
     @staticmethod
-    def _ink_level(image):
-        """A robust darkness of the strokes: the 99.5th percentile of ink
-        (over every 3rd row and column: it is called on every frame)."""
-        return float(np.percentile(1.0 - image[::3, ::3], 99.5))
+    def _ink_level(image, is_ink=False):
+        """A robust darkness of the strokes: the 99.5th percentile of ink, to
+        1/1024, from a histogram of every 3rd row and column (it is called on
+        every frame, and a histogram is 5x cheaper than a partition)."""
+        sub = np.ascontiguousarray(image[::3, ::3])
+        ink = sub if is_ink else cv2.subtract(1.0, sub)
+        hist = cv2.calcHist([ink], [0], None, [1024], [0.0, 1.0 + 1e-6])
+        cum = np.cumsum(hist.ravel())
+        b = int(np.searchsorted(cum, 0.995 * cum[-1]))
+        return (b + 0.5) / 1024.0
 
-    def _backward_map(self, i, weights, iterations=3):
-        """Backward map of the generalised warp of sketch i.
-
-        Returns the low-resolution absolute map (lh, lw, 2) and the
-        full-resolution one (H, W, 2), or None for no motion.
-        """
-        lh, lw = self.low
-        field = np.zeros((lh, lw, 2), np.float32)
+    def _field(self, i, weights):
+        """The generalised warp sum_j c_j W_ij of sketch i, low resolution."""
+        fx = np.zeros(self.low, np.float32)
+        fy = np.zeros(self.low, np.float32)
+        moved = False
         for j, c in enumerate(weights):
             if c and j != i:
-                field += np.float32(c) * self.fields[(i, j)]
-        if not field.any():
-            return None
-        # Invert p -> p + field(p): g(q) = -field(q + g(q)), on absolute maps.
-        low = self._lgrid - field
-        for _ in range(iterations):
-            low = self._lgrid - cv2.remap(
-                field, low, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-            )
-        # Linear resizing of an absolute map is exact for its affine part, so
-        # the full-resolution map is one resize of the low one in full-res units.
-        h, w = self.shape
-        scaled = low * self._scale + self._offset
-        return low, cv2.resize(scaled, (w, h), interpolation=cv2.INTER_LINEAR)
+                px, py = self.fields[(i, j)]
+                cv2.scaleAdd(px, float(c), fx, dst=fx)
+                cv2.scaleAdd(py, float(c), fy, dst=fy)
+                moved = True
+        return (fx, fy) if moved else None
 
-    def _warp(self, image, maps, border):
-        if maps is None:
-            return image
-        return cv2.remap(
-            image,
-            maps[1],
-            None,
-            cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=border,
+    def _invert(self, field, iterations=3):
+        """Backward map of p -> p + field(p), absolute, low resolution.
+
+        Fixed point g(q) = -field(q + g(q)); three steps leave a median
+        residual below 0.05 px at 512 px.
+        """
+        fx, fy = field
+        mx, my = self._gx - fx, self._gy - fy
+        for _ in range(iterations):
+            ux = cv2.remap(fx, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            uy = cv2.remap(fy, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            mx, my = self._gx - ux, self._gy - uy
+        return mx, my
+
+    def _full_map(self, low):
+        """The full-resolution map: a linear resize of an absolute map is
+        exact for its affine part, so it is one resize in full-res units."""
+        mx, my = low
+        h, w = self.shape
+        both = cv2.merge(
+            [
+                cv2.addWeighted(mx, self._sx, mx, 0.0, self._off[0]),
+                cv2.addWeighted(my, self._sy, my, 0.0, self._off[1]),
+            ]
         )
+        return cv2.resize(both, (w, h), interpolation=cv2.INTER_LINEAR)
+
+    def _warp_ink(self, i, full):
+        return cv2.remap(
+            self.inks[i], full, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT
+        )
+
+    def _backward_map(self, i, weights):
+        """(low-resolution map, full-resolution map) of sketch i's
+        generalised warp, or None when it does not move."""
+        field = self._field(i, weights)
+        if field is None:
+            return None
+        low = self._invert(field)
+        return low, self._full_map(low)
 
     def _confidence(self, i, weights):
         """conf(p in S_i) of section 4.2 at low resolution (before warping)."""
-        lh, lw = self.low
-        conf = np.zeros((lh, lw), np.float32)
+        conf = np.zeros(self.low, np.float32)
         for j, c in enumerate(weights):
             if c and j != i:
-                conf += np.float32(c) * self.conf[(i, j)]
-        return conf / np.float32(max(1, self.n_scores))
+                cv2.scaleAdd(self.conf[(i, j)], float(c), conf, dst=conf)
+        return cv2.multiply(conf, 1.0 / max(1, self.n_scores))
 
-    @staticmethod
-    def _alpha_table(c, k, is_max, size=1024):
-        """blend_alpha for conf = 0 .. 1 in ``size`` steps (a = conf^-k)."""
-        conf = np.linspace(0.0, 1.0, size)
-        a = np.power(np.maximum(conf, 1e-6), -float(k))
-        return blend_alpha(c, a, is_max).astype(np.float32)
+    def _alpha_table(self, c, k, is_max):
+        """blend_alpha at contribution c for conf = 0 .. 1 in TABLE steps
+        (a = conf^-k), interpolated between the rows of a table over c
+        computed once per (k, branch); TABLE = 256 so that a uint8 index
+        (one saturating cv2 conversion) addresses it."""
+        key = (float(k), bool(is_max))
+        grid = self._tables.get(key)
+        if grid is None:
+            conf = np.linspace(0.0, 1.0, self.TABLE)
+            a = np.power(np.maximum(conf, 1e-6), -float(k))
+            cs = np.linspace(0.0, 1.0, self.TABLE)[:, None]
+            grid = blend_alpha(cs, a[None, :], is_max).astype(np.float32)
+            self._tables[key] = grid
+        t = float(np.clip(c, 0.0, 1.0)) * (self.TABLE - 1)
+        r = min(int(t), self.TABLE - 2)
+        f = np.float32(t - r)
+        return grid[r] * (np.float32(1.0) - f) + grid[r + 1] * f
 
     def aligned(self, i, weights):
         """Sketch i warped to the interpolated shape, not blended."""
-        return self._warp(self.images[i], self._backward_map(i, weights), 1.0)
+        maps = self._backward_map(i, weights)
+        if maps is None:
+            return self.images[i]
+        return cv2.subtract(1.0, self._warp_ink(i, maps[1]))
 
     def render(self, weights, *, k=2.0, mode="blend", source=None, contrast=True):
         """One interpolated sketch for contributions ``weights`` (already checked)."""
+        out = self._render(weights, k, mode, source, contrast)
+        if isinstance(out, tuple):
+            ink, scale = out
+            if scale != 1.0:
+                ink = cv2.min(cv2.multiply(ink, scale), 1.0)
+            return cv2.subtract(1.0, ink)
+        return out
+
+    def render_u8(self, weights, *, k=2.0, mode="blend", source=None, contrast=True):
+        """:meth:`render` as uint8 (0 = black ink, 255 = paper), for encoding."""
+        out = self._render(weights, k, mode, source, contrast)
+        if isinstance(out, tuple):
+            ink, scale = out
+            # 255 - 255 * scale * ink, rounded and saturated to 0..255 in one pass.
+            return cv2.addWeighted(ink, -255.0 * scale, ink, 0.0, 255.0, dtype=cv2.CV_8U)
+        return cv2.addWeighted(out, 255.0, out, 0.0, 0.0, dtype=cv2.CV_8U)
+
+    def _render(self, weights, k, mode, source, contrast):
+        """The blend as (ink, contrast scale), or a finished float image."""
         check_number(k, "k", low=0.0, high=5.0)
         check_choice(mode, "mode", ("blend", "single"))
         weights = np.asarray(weights, np.float64)
@@ -177,46 +255,65 @@ class Renderer:
                 source = int(np.argmax(weights))
             source = check_int(source, "source", low=0, high=self.n - 1)
             return self.aligned(source, weights)
-        contributors = np.flatnonzero(weights > 0)
+        contributors = [int(i) for i in np.flatnonzero(weights > 0)]
+        if len(contributors) == 1:
+            return self.images[contributors[0]]
         top = int(np.argmax(weights))
+        plain = k == 0 or self.n_scores <= 0
+        maps = {i: self._backward_map(i, weights) for i in contributors}
+        if plain:
+            # k = 0 is plain alpha blending (the limit a -> 0 of the
+            # sigmoids); the contributions already sum to 1.
+            alphas = {i: float(weights[i]) for i in contributors}
+        else:
+            alphas = self._alphas(weights, contributors, top, k, maps)
         h, w = self.shape
-        ink_sum = np.zeros((h, w), np.float32)
-        alpha_sum = np.zeros((h, w), np.float32)
-        level = 0.0
+        ink_sum = None
         for i in contributors:
-            c = float(weights[i])
-            maps = self._backward_map(i, weights)
-            ink = 1.0 - self._warp(self.images[i], maps, 1.0)
-            if k == 0 or self.n_scores <= 0:
-                # k = 0 is plain alpha blending (the limit a -> 0 of the sigmoids).
-                alpha = np.float32(c)
+            ink = self.inks[i] if maps[i] is None else self._warp_ink(i, maps[i][1])
+            a = alphas[i]
+            if not plain:
+                a = cv2.resize(a, (w, h), interpolation=cv2.INTER_LINEAR)
+            if ink_sum is None:
+                ink_sum = cv2.multiply(ink, a)
+            elif plain:
+                cv2.scaleAdd(ink, a, ink_sum, dst=ink_sum)
             else:
-                # alpha depends on the pixel only through conf(p), which is
-                # smooth: evaluate it through a table at low resolution, in
-                # sketch i's frame, then carry it along with the sketch.
-                conf = self._confidence(i, weights)
-                table = self._alpha_table(c, k, i == top)
-                idx = np.clip(conf * (len(table) - 1) + 0.5, 0, len(table) - 1).astype(np.int32)
-                alpha = table[idx]
-                if maps is not None:
-                    alpha = cv2.remap(
-                        alpha,
-                        maps[0],
-                        None,
-                        cv2.INTER_LINEAR,
-                        borderMode=cv2.BORDER_CONSTANT,
-                        borderValue=float(table[0]),
-                    )
-                alpha = cv2.resize(alpha, (w, h), interpolation=cv2.INTER_LINEAR)
-            ink_sum += alpha * ink
-            alpha_sum += alpha
-            level += c * self.ink_level[i]
-        ink = ink_sum / np.maximum(alpha_sum, 1e-6)
-        if contrast and len(contributors) > 1:
+                cv2.accumulateProduct(a, ink, ink_sum)
+        scale = 1.0
+        if contrast:
             # Misaligned strokes blend to grey; rescale so the darkest strokes
             # are as dark as the contributing sketches' strokes, and the
             # brightness does not pulse while the pointer moves.
-            now = self._ink_level(1.0 - ink)
+            level = sum(float(weights[i]) * self.ink_level[i] for i in contributors)
+            now = self._ink_level(ink_sum, is_ink=True)
             if now > 1e-3:
-                ink = np.clip(ink * np.float32(level / now), 0.0, 1.0)
-        return (1.0 - ink).astype(np.float32)
+                scale = level / now
+        return ink_sum, scale
+
+    def _alphas(self, weights, contributors, top, k, maps):
+        """The blending alphas of section 4.2, normalised to sum to 1, at low
+        resolution in the output frame.
+
+        alpha depends on the pixel only through conf(p), which is smooth: it
+        is evaluated through a table at low resolution in sketch i's frame,
+        carried along with the sketch by its low-resolution backward map, and
+        normalised there (the full-resolution alphas are linear resizes of
+        these, so they sum to 1 too).
+        """
+        alphas = {}
+        for i in contributors:
+            table = self._alpha_table(float(weights[i]), k, i == top)
+            conf = self._confidence(i, weights)
+            alpha = table[cv2.convertScaleAbs(conf, alpha=float(self.TABLE - 1))]
+            if maps[i] is not None:
+                alpha = cv2.remap(
+                    alpha,
+                    *maps[i][0],
+                    cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_CONSTANT,
+                    borderValue=float(table[0]),
+                )
+            alphas[i] = alpha
+        total = cv2.max(sum(alphas.values()), 1e-6)
+        return {i: cv2.divide(a, total) for i, a in alphas.items()}

@@ -9,7 +9,7 @@ import numpy as np
 
 from .._validate import check_int, check_weights
 from ..errors import FormatError, InputError
-from ._blend import Renderer
+from ._blend import PNG_PARAMS, Renderer
 from ._embed import DesignSpace, design_distances
 from ._embed import line_direction as _line_direction
 from ._warp import DenseInterpolator, Mesh, _frames
@@ -255,15 +255,8 @@ class SketchSpace:
 
     def render_png(self, weights, **kwargs):
         """:meth:`render` encoded as PNG bytes (for the widgets)."""
-        img = (self.render(weights, **kwargs) * 255.0 + 0.5).astype(np.uint8)
-        # Run-length strategy: the fastest encode here for sparse line drawings, and the smallest.
-        params = [
-            cv2.IMWRITE_PNG_COMPRESSION,
-            1,
-            cv2.IMWRITE_PNG_STRATEGY,
-            cv2.IMWRITE_PNG_STRATEGY_RLE,
-        ]
-        ok, buf = cv2.imencode(".png", img, params)
+        img = self.renderer.render_u8(self._weights(weights), **kwargs)
+        ok, buf = cv2.imencode(".png", img, PNG_PARAMS)
         return buf.tobytes()
 
     def aligned(self, i, weights):

@@ -21,6 +21,13 @@ def as_uint8(frame):
     return (frame * 255.0 + 0.5).astype(np.uint8)
 
 
+def assert_shows(png, frame):
+    """The PNG is ``frame`` (render_png rounds in one fused pass: within one grey level)."""
+    shown = decode(png).astype(int)
+    assert shown.shape == frame.shape
+    assert np.abs(shown - as_uint8(frame)).max() <= 1
+
+
 def test_pointer_renders_the_sketch_under_it(small_space):
     space = small_space
     ex = EmbeddingExplorer(space, size=300, background=False)
@@ -31,8 +38,8 @@ def test_pointer_renders_the_sketch_under_it(small_space):
     xy = picture_to_embedding(120, 170, transform)
     assert np.allclose(ex.last_xy, xy) and np.allclose(ex.pointer_xy, xy)
     assert ex.frames_rendered == 2 and ex.frame_png != before
-    expected = as_uint8(space.render(space.weights_at(xy), k=2.0))
-    assert np.array_equal(decode(ex.frame_png), expected)
+    expected = space.render(space.weights_at(xy), k=2.0)
+    assert_shows(ex.frame_png, expected)
     assert np.allclose(ex.last_weights, space.weights_at(xy))
 
 
@@ -43,15 +50,15 @@ def test_k_mode_and_source_rerender(small_space):
     ex.show_at(xy)
     w = space.weights_at(xy)
     ex.k = 0.0
-    assert np.array_equal(decode(ex.frame_png), as_uint8(space.render(w, k=0.0)))
+    assert_shows(ex.frame_png, space.render(w, k=0.0))
     ex.mode = "single"
     ex.source = 1
-    expected = as_uint8(space.render(w, k=0.0, mode="single", source=1))
-    assert np.array_equal(decode(ex.frame_png), expected)
+    expected = space.render(w, k=0.0, mode="single", source=1)
+    assert_shows(ex.frame_png, expected)
     ex._source.value = -1  # the dropdown: largest contribution
     assert ex.source == -1
-    expected = as_uint8(space.render(w, k=0.0, mode="single"))
-    assert np.array_equal(decode(ex.frame_png), expected)
+    expected = space.render(w, k=0.0, mode="single")
+    assert_shows(ex.frame_png, expected)
 
 
 def test_per_sketch_sliders(small_space):
@@ -63,7 +70,7 @@ def test_per_sketch_sliders(small_space):
         s.value = v
     w = np.array([0.75, 0.0, 0.25, 0.0])
     assert np.allclose(ex.last_weights, w) and ex.last_xy is None
-    assert np.array_equal(decode(ex.frame_png), as_uint8(space.render(w)))
+    assert_shows(ex.frame_png, space.render(w))
     # The pointer does nothing in the slider interface.
     n = ex.frames_rendered
     ex.handle_event({"type": "mousemove", "relativeX": 10, "relativeY": 10})
@@ -99,8 +106,8 @@ def test_throttling_keeps_one_pending_position(small_space, monkeypatch):
     last = picture_to_embedding(*positions[-1], ex._transform)
     assert np.allclose(ex.last_xy, last)
     monkeypatch.undo()
-    expected = as_uint8(space.render(space.weights_at(last)))
-    assert np.array_equal(decode(ex.frame_png), expected)
+    expected = space.render(space.weights_at(last))
+    assert_shows(ex.frame_png, expected)
 
 
 def test_render_errors_are_shown_and_do_not_stop_the_worker(small_space, monkeypatch):
