@@ -50,6 +50,76 @@ def _sample(img, x, y):
     return out.ravel()[:n]
 
 
+class _Pattern:
+    """What one image term needs that does not change between Gauss-Newton
+    steps: the ink pixels of sketch i at one level, their triangles'
+    vertices and barycentric weights, and where each pixel's 3 x 3 vertex
+    products land in the sparse normal matrix."""
+
+    def __init__(self, interp, ink_i, support, step):
+        h, w = ink_i.shape
+        mask = ink_i > support
+        if step > 1:
+            sub = np.zeros_like(mask)
+            sub[::step, ::step] = True
+            mask &= sub
+        flat = np.flatnonzero(mask)
+        self.ink = ink_i
+        self.value = ink_i.ravel()[flat].astype(np.float64)
+        self.n = len(flat)
+        vi = interp.vertex_index[flat].astype(np.int64)
+        wt = interp.weights[flat].astype(np.float64)
+        self.vi, self.wt = vi, wt
+        nv = len(interp.rest)
+        self.nv = nv
+        # Products of barycentric weights per pixel, and the slot of each
+        # (vertex a, vertex b) pair among the unique pairs.
+        self.prod = (wt[:, :, None] * wt[:, None, :]).reshape(len(flat), 9)
+        pair = (vi[:, :, None] * nv + vi[:, None, :]).reshape(len(flat), 9)
+        # Every diagonal entry is in the pattern (for the damping, in place).
+        uniq = np.unique(np.concatenate([pair.ravel(), np.arange(nv) * (nv + 1)]))
+        self.slot = np.searchsorted(uniq, pair.ravel())
+        self.n_pairs = len(uniq)
+        ra, cb = np.divmod(uniq, nv)
+        # The (2 nv)^2 matrix as four blocks xx, xy, yx, yy over the same
+        # pairs; the CSR layout is computed once and refilled by permutation.
+        rows = np.concatenate([ra, ra, ra + nv, ra + nv])
+        cols = np.concatenate([cb, cb + nv, cb, cb + nv])
+        order = np.lexsort((cols, rows))
+        self.order = order
+        counts = np.bincount(rows, minlength=2 * nv)
+        self.indptr = np.concatenate([[0], np.cumsum(counts)])
+        self.indices = cols[order].astype(np.int32)
+
+    def matrix(self, cxx, cxy, cyy):
+        """sum over pixels of c * (w_a w_b) in each block, as CSR."""
+        def block(c):
+            return np.bincount(
+                self.slot, weights=(self.prod * c[:, None]).ravel(), minlength=self.n_pairs
+            )
+
+        qxy = block(cxy)
+        data = np.concatenate([block(cxx), qxy, qxy, block(cyy)])[self.order]
+        nv2 = 2 * self.nv
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=(nv2, nv2))
+
+    def vector(self, cx, cy):
+        """sum over pixels of c * w_a on each vertex, x then y."""
+        vi = self.vi.ravel()
+        bx = np.bincount(vi, weights=(self.wt * cx[:, None]).ravel(), minlength=self.nv)
+        by = np.bincount(vi, weights=(self.wt * cy[:, None]).ravel(), minlength=self.nv)
+        return np.concatenate([bx, by])
+
+
+def _pattern(interp, ink_i, support, step):
+    cache = interp.__dict__.setdefault("_image_patterns", {})
+    key = (id(ink_i), float(support), int(step))
+    pat = cache.get(key)
+    if pat is None or pat.ink is not ink_i:
+        pat = cache[key] = _Pattern(interp, ink_i, support, step)
+    return pat
+
+
 def image_term(
     interp, warped, level_i, level_j, sigma, *, weight=1.0, support=0.05, step=1, damping=0.5
 ):
@@ -69,44 +139,41 @@ def image_term(
         Pixels of i with blurred ink above this take part.
     step : int
         Use every ``step``-th pixel in each direction (speed).
+    damping : float
+        Levenberg-Marquardt damping, as a fraction of the mean diagonal.
+
+    With J the Jacobian of the sampled ink of j with respect to the vertex
+    coordinates (each pixel's row has the barycentric weights of its
+    triangle's three vertices times the ink gradient), M = J^T R J and
+    b = J^T R (J x - r) for the robust weights R; both are summed per pixel
+    into a sparsity pattern that is computed once per sketch and level.
     """
-    ink_i, _, _ = level_i
     ink_j, gx_j, gy_j = level_j
-    h, w = ink_i.shape
-    mask = ink_i > support
-    if step > 1:
-        sub = np.zeros_like(mask)
-        sub[::step, ::step] = True
-        mask &= sub
-    flat = np.flatnonzero(mask)
-    ys, xs = np.divmod(flat, w)
-    vi = interp.vertex_index[flat]
-    wt = interp.weights[flat].astype(np.float64)
-    pos = (wt[:, :, None] * warped[vi]).sum(1)
-    val = _sample(ink_j, pos[:, 0].astype(np.float32), pos[:, 1].astype(np.float32))
-    gx = _sample(gx_j, pos[:, 0].astype(np.float32), pos[:, 1].astype(np.float32))
-    gy = _sample(gy_j, pos[:, 0].astype(np.float32), pos[:, 1].astype(np.float32))
-    r = (val - ink_i[ys, xs]).astype(np.float64)
+    pat = _pattern(interp, level_i[0], support, step)
+    nv = len(warped)
+    pos = np.einsum("nk,nkc->nc", pat.wt, warped[pat.vi])
+    px, py = pos[:, 0].astype(np.float32), pos[:, 1].astype(np.float32)
+    val = _sample(ink_j, px, py).astype(np.float64)
+    gx = _sample(gx_j, px, py).astype(np.float64)
+    gy = _sample(gy_j, px, py).astype(np.float64)
+    r = val - pat.value
     # Cauchy weights on the residual: ink that has no counterpart in j
     # (an erased or extra stroke) stops pulling.
     c = 0.15
     # Normalised per pixel and by the mesh size, so that blurrier levels (more
     # pixels in support) and finer meshes weigh the same against the shape term.
-    scale = weight * sigma**2 * len(warped) / max(1, len(flat))
+    scale = weight * sigma**2 * nv / max(1, pat.n)
     rw = scale / (1.0 + (r / c) ** 2)
-    nv = len(warped)
-    rows = np.repeat(np.arange(len(flat)), 6)
-    cols = np.concatenate([vi, vi + nv], 1).ravel()
-    vals = np.concatenate([wt * gx[:, None], wt * gy[:, None]], 1).ravel()
-    jac = sp.csr_matrix((vals, (rows, cols)), shape=(len(flat), 2 * nv))
-    jw = sp.diags(rw) @ jac
-    m = (jac.T @ jw).tocsr()
-    x0 = np.concatenate([warped[:, 0], warped[:, 1]])
-    b = jw.T @ (jac @ x0 - r)
+    m = pat.matrix(rw * gx * gx, rw * gx * gy, rw * gy * gy)
+    # J x0 per pixel is the gradient dotted with the current position.
+    e = rw * (gx * pos[:, 0] + gy * pos[:, 1] - r)
+    b = pat.vector(e * gx, e * gy)
     # Levenberg-Marquardt damping toward the current estimate keeps a
     # Gauss-Newton step from overshooting where the linearisation is poor.
-    mu = damping * float(m.diagonal().mean())
-    m = m + mu * sp.identity(2 * nv, format="csr")
+    x0 = np.concatenate([warped[:, 0], warped[:, 1]])
+    diagonal = m.diagonal()
+    mu = damping * float(diagonal.mean())
+    m.setdiag(diagonal + mu)
     b = b + mu * x0
     return m, b
 
@@ -123,7 +190,9 @@ def refine_dense(
     steps=3,
     weight=1.0,
     support=0.05,
-    pixel_step=1,
+    pixel_step=None,
+    relax=1.0,
+    damping=0.5,
 ):
     """Coarse-to-fine Gauss-Newton refinement of one pair's warp.
 
@@ -145,7 +214,9 @@ def refine_dense(
     (V, 2) refined warped vertices.
     """
     ids, targets, weights = constraints
-    for level_i, level_j, sigma in zip(levels_i, levels_j, sigmas, strict=True):
+    nl = len(sigmas)
+    for li, (level_i, level_j, sigma) in enumerate(zip(levels_i, levels_j, sigmas, strict=True)):
+        gain = relax ** (li / max(1, nl - 1))
         for _ in range(steps):
             term = image_term(
                 interp,
@@ -153,9 +224,10 @@ def refine_dense(
                 level_i,
                 level_j,
                 sigma,
-                weight=weight,
+                weight=weight * gain,
                 support=support,
-                step=pixel_step,
+                step=pixel_step or max(1, int(sigma / 2.0)),
+                damping=damping,
             )
             warped = warper.solve(ids, targets, weights, extra=term)
     return warped

@@ -160,10 +160,12 @@ def register(
     rgf_sigma_color=0.05,
     rgf_iterations=4,
     prealign=True,
-    refine=5,
-    refine_sigmas=(16.0, 8.0, 4.0, 2.0),
+    refine=8,
+    refine_sigmas=(16.0, 8.0, 4.0, 2.0, 1.4),
     image_weight=3000.0,
     refine_from_identity=True,
+    refine_relax=30.0,
+    refine_damping=0.005,
     progress=None,
 ):
     """Register sketches to each other with cycle-consistent match-warp.
@@ -215,7 +217,20 @@ def register(
     refine_sigmas : sequence of float
         Blur of each refinement level, in pixels at 500 px, coarse to fine.
     image_weight : float
-        Weight of the image term against the shape term during refinement.
+        Weight of the image term against the shape term during refinement,
+        at the coarsest level.
+    refine_relax : float
+        How many times heavier the image term is at the finest level than at
+        the coarsest (geometric in between): the shape term holds the coarse
+        levels to a smooth, nearly similar warp, then lets the fine levels
+        follow the strokes. Drawings of one design differ by warps that are
+        far from locally similar; with a constant weight the refinement
+        stopped short of them (on deformed shoe pairs at 10 %, the true warp
+        had 2 to 3 times lower image misalignment at the finest level than
+        the result, and 5 to 12 times the shape energy).
+    refine_damping : float
+        Levenberg-Marquardt damping of each Gauss-Newton step, as a fraction
+        of the mean diagonal of the image term.
     refine_from_identity : bool
         When fewer than half of a pair's matches are confirmed by cycles,
         also refine from no warp at all, and keep whichever start ends with
@@ -259,6 +274,8 @@ def register(
         "refine_sigmas": list(refine_sigmas),
         "image_weight": image_weight,
         "refine_from_identity": refine_from_identity,
+        "refine_relax": refine_relax,
+        "refine_damping": refine_damping,
     }
     _check_params(params, n)
     h, w = sk.shape
@@ -530,6 +547,8 @@ class _Engine:
                 constraints,
                 steps=self.p["refine"],
                 weight=self.p["image_weight"],
+                relax=self.p.get("refine_relax", 1.0),
+                damping=self.p.get("refine_damping", 0.5),
             )
             e = image_energy(self._interps[i], w, levels_i[-1], levels_j[-1])
             if best is None or e < best[0]:
