@@ -48,10 +48,16 @@ def describe_file(path, kinds, M, n_dist=5):
     mask = shape.foreground_mask(image)
     out = {}
     for kind in kinds:
+        base, _, bins = kind.partition("-")
         t0 = time.perf_counter()
-        out[kind] = shape.descriptor(xy, mask, kind=kind, n_dist=n_dist)
+        out[kind] = shape.descriptor(xy, mask, kind=base, n_dist=n_dist, soft=bins == "soft")
         out[kind + "_seconds"] = time.perf_counter() - t0
     return xy, out
+
+
+def _label(kind):
+    base, _, bins = kind.partition("-")
+    return base.upper() + (" (soft bins)" if bins == "soft" else "")
 
 
 def bullseye(dist, labels, top=40):
@@ -93,7 +99,11 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", default=str(DEFAULT_DATA))
     parser.add_argument("--classes", type=int, default=0, help="first N classes only (0: all)")
-    parser.add_argument("--kinds", default="idsc,sc")
+    parser.add_argument(
+        "--kinds",
+        default="idsc,sc",
+        help="comma-separated: idsc, sc, and idsc-soft, sc-soft for bilinear (soft) bins",
+    )
     parser.add_argument("--M", type=int, default=100)
     parser.add_argument("--n-jobs", type=int, default=-1)
     parser.add_argument("--n-dist", type=int, default=5, help="distance bins (Ling's demo: 5)")
@@ -104,6 +114,9 @@ def main(argv=None):
     parser.add_argument("--write", action="store_true", help="append to benchmarks/RESULTS.md")
     args = parser.parse_args(argv)
     kinds = args.kinds.split(",")
+    unknown = set(kinds) - {"idsc", "sc", "idsc-soft", "sc-soft"}
+    if unknown:
+        parser.error(f"unknown --kinds {', '.join(sorted(unknown))}")
     workers = effective_n_jobs(args.n_jobs)
     command = "python benchmarks/mpeg7_bullseye.py " + " ".join(argv or sys.argv[1:])
 
@@ -156,8 +169,9 @@ def main(argv=None):
         )
 
     cv_pairs = pairs[rng.choice(len(pairs), min(len(pairs), args.opencv_pairs), replace=False)]
-    cv_rate = opencv_rate(contours, cv_pairs, workers)
-    cv_single = opencv_rate(contours, cv_pairs[: max(1, len(cv_pairs) // 3)], 1)
+    if len(cv_pairs):
+        cv_rate = opencv_rate(contours, cv_pairs, workers)
+        cv_single = opencv_rate(contours, cv_pairs[: max(1, len(cv_pairs) // 3)], 1)
 
     date = datetime.date.today().isoformat()
     lines = [
@@ -172,20 +186,25 @@ def main(argv=None):
     ]
     for r in rows:
         lines.append(
-            f"| sketchsoup_nb {r['kind'].upper()} + DP | {r['bullseye']:.2f} | {r['nn']:.1f} "
+            f"| sketchsoup_nb {_label(r['kind'])} + DP | {r['bullseye']:.2f} | {r['nn']:.1f} "
             f"| {r['pairs']} | {r['wall']:.1f} | {r['rate']:.0f} | {r['single']:.0f} "
             f"| {1e3 * r['per_desc']:.1f} |"
         )
-    lines.append(
-        f"| OpenCV ShapeContextDistanceExtractor ({len(cv_pairs)}-pair sample) | - | - "
-        f"| {len(cv_pairs)} | - | {cv_rate:.1f} | {cv_single:.1f} | - |"
-    )
+    ratio = "OpenCV not run (--opencv-pairs 0)."
+    if len(cv_pairs):
+        lines.append(
+            f"| OpenCV ShapeContextDistanceExtractor ({len(cv_pairs)}-pair sample) | - | - "
+            f"| {len(cv_pairs)} | - | {cv_rate:.1f} | {cv_single:.1f} | - |"
+        )
+        ratio = (
+            "Throughput ratio (sketchsoup_nb / OpenCV, same contours, same run, "
+            f"{workers} workers): "
+            + ", ".join(f"{_label(r['kind'])} {r['rate'] / cv_rate:.0f}x" for r in rows)
+            + "."
+        )
     lines += [
         "",
-        "Throughput ratio (sketchsoup_nb / OpenCV, same contours, same run, "
-        f"{workers} workers): "
-        + ", ".join(f"{r['kind'].upper()} {r['rate'] / cv_rate:.0f}x" for r in rows)
-        + f". Descriptors for all shapes: {describe_wall:.1f} s wall.",
+        f"{ratio} Descriptors for all shapes: {describe_wall:.1f} s wall.",
         "Published (Ling and Jacobs, PAMI 2007, all 70 classes): SC 76.51 %, IDSC + DP 85.40 %. "
         "Ling's code at its demo settings on 12 classes (issue 5): 90.96 %.",
         "",

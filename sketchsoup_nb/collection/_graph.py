@@ -137,7 +137,7 @@ def coarse_rerank(hists, wide, keep, occlusion, *, scale=1.0, n_jobs=-1):
     n, w = wide.shape
     if keep >= w:
         return wide
-    coarse = np.ascontiguousarray(hists[:, ::COARSE_STEP], dtype=np.float64) * scale
+    coarse = np.ascontiguousarray(hists[:, ::COARSE_STEP], dtype=np.float32) * np.float32(scale)
     rows = np.repeat(np.arange(n), w)
     lo, hi = np.minimum(rows, wide.ravel()), np.maximum(rows, wide.ravel())
     unique, inverse = np.unique(lo * n + hi, return_inverse=True)
@@ -147,7 +147,7 @@ def coarse_rerank(hists, wide, keep, occlusion, *, scale=1.0, n_jobs=-1):
 
     def run(idx):
         part = np.empty(len(idx))
-        _kernels.batch_distances(coarse, coarse, pairs[idx], float(occlusion), False, part)
+        _kernels.batch_distances(coarse, coarse, pairs[idx], np.float32(occlusion), False, part)
         out[idx] = part
 
     Parallel(n_jobs=n_jobs, prefer="threads")(delayed(run)(c) for c in chunks if len(c))

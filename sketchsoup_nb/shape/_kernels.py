@@ -16,7 +16,9 @@ __all__ = [
 ]
 
 #: Ling's ``dist_bw_sc_C.c`` skips a bin when both histograms are (nearly) empty.
-_EMPTY_BIN = 1e-6
+_EMPTY_BIN = np.float32(1e-6)
+#: A float32 zero: with float32 histograms every operation stays in float32.
+_ZERO = np.float32(0.0)
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
@@ -34,7 +36,7 @@ def chi2_cost(ha, hbt, out):
     n = hbt.shape[1]
     # A private accumulator: LLVM cannot prove that rows of ``out`` do not
     # alias ``hbt``, and would not vectorise the updates in place.
-    acc = np.empty(n)
+    acc = np.empty(n, out.dtype)
     for i in range(m):
         for j in range(n):
             acc[j] = 0.0
@@ -43,7 +45,7 @@ def chi2_cost(ha, hbt, out):
             if h == 0.0:
                 for j in range(n):
                     g = hbt[k, j]
-                    acc[j] += g if g > _EMPTY_BIN else 0.0
+                    acc[j] += g if g > _EMPTY_BIN else _ZERO
             elif h > _EMPTY_BIN:
                 for j in range(n):
                     g = hbt[k, j]
@@ -54,7 +56,7 @@ def chi2_cost(ha, hbt, out):
                     g = hbt[k, j]
                     t = h + g
                     d = h - g
-                    acc[j] += d * d / t if t > _EMPTY_BIN else 0.0
+                    acc[j] += d * d / t if t > _EMPTY_BIN else _ZERO
         for j in range(n):
             out[i, j] = acc[j]
 
@@ -112,7 +114,7 @@ def dp_align(cost2, start, penalty, partner):
     """
     m = cost2.shape[0]
     n = cost2.shape[1] // 2
-    d = np.empty((m + 1, n + 1))
+    d = np.empty((m + 1, n + 1), cost2.dtype)
     step = np.empty((m + 1, n + 1), np.int8)
     for j in range(n + 1):
         d[0, j] = j * penalty
@@ -167,10 +169,10 @@ def batch_distances(hists, reflected, pairs, penalty, mirror, out):
     the mirror image of b when ``mirror``) of :func:`dp_all_starts`.
     """
     m, nbins = hists.shape[1], hists.shape[2]
-    hbt = np.empty((nbins, m))
-    cost2 = np.empty((m, 2 * m))
-    rows = np.empty((2, m + 1, m))
-    totals = np.empty(m)
+    hbt = np.empty((nbins, m), hists.dtype)
+    cost2 = np.empty((m, 2 * m), hists.dtype)
+    rows = np.empty((2, m + 1, m), hists.dtype)
+    totals = np.empty(m, hists.dtype)
     for p in range(pairs.shape[0]):
         a, b = pairs[p, 0], pairs[p, 1]
         best = _pair_distance(hists[a], hists[b], penalty, hbt, cost2, rows, totals)

@@ -93,6 +93,7 @@ class _Pattern:
 
     def matrix(self, cxx, cxy, cyy):
         """sum over pixels of c * (w_a w_b) in each block, as CSR."""
+
         def block(c):
             return np.bincount(
                 self.slot, weights=(self.prod * c[:, None]).ravel(), minlength=self.n_pairs

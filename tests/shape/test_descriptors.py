@@ -58,6 +58,32 @@ def test_clockwise_contour_is_reversed(shapes):
     np.testing.assert_allclose(d.contour, xy)
 
 
+@pytest.mark.parametrize("kind", ["idsc", "sc"])
+def test_soft_bins_spread_each_point_over_neighbouring_bins(shapes, kind):
+    xy = shapes.radial(60)
+    hard = descriptor(xy, kind=kind)
+    soft = descriptor(xy, kind=kind, soft=True)
+    np.testing.assert_allclose(soft.histograms.sum(axis=1), 1.0)
+    np.testing.assert_allclose(soft.reflected.sum(axis=1), 1.0)
+    assert (soft.histograms >= 0).all()
+    # More bins are touched, and each hard bin's mass stays mostly near it.
+    assert (soft.histograms > 0).sum() > 1.5 * (hard.histograms > 0).sum()
+    assert np.abs(soft.histograms - hard.histograms).sum(axis=1).mean() < 1.2
+    # Invariances hold: a rotated, shifted copy and the mirror image match.
+    t = 0.7
+    rot = xy @ np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]]).T * 1.3 + 40
+    turned = descriptor(np.roll(rot, 17, axis=0), kind=kind, soft=True)
+    assert (
+        match(soft, turned).distance
+        < 0.05
+        * match(
+            soft, descriptor(shapes.radial(60)[::-1][:, ::-1] * [1, 0.5], kind=kind, soft=True)
+        ).distance
+    )
+    mirror = descriptor(xy * [-1, 1], kind=kind, soft=True)
+    assert match(soft, mirror, mirror=True).distance == pytest.approx(0.0, abs=1e-4)
+
+
 def test_mirrored_descriptor_equals_descriptor_of_mirror_image(shapes):
     xy = shapes.radial(60)
     d = descriptor(xy)
@@ -90,7 +116,8 @@ def test_contour_off_the_mask(shapes):
 
 
 @pytest.mark.parametrize(
-    "kwargs", [{"kind": "hog"}, {"n_dist": 0}, {"n_theta": 2.5}, {"log_base": 1.0}]
+    "kwargs",
+    [{"kind": "hog"}, {"n_dist": 0}, {"n_theta": 2.5}, {"log_base": 1.0}, {"soft": "yes"}],
 )
 def test_bad_arguments(shapes, kwargs):
     with pytest.raises(InputError):

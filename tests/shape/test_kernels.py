@@ -130,3 +130,27 @@ def test_segments_inside_matches_the_reference(seed):
     )
     np.testing.assert_array_equal(visible, expected)
     assert 0 < expected.sum() < len(expected)
+
+
+def test_float32_kernels_agree_with_float64():
+    """The matching runs in float32 (twice the SIMD lanes); the same kernels
+    on float64 input are the reference, and the DP traceback's total is the
+    batch total bit for bit in either precision."""
+    rng = np.random.default_rng(4)
+    hists = np.stack([_hists(rng, 7) for _ in range(4)])
+    reflected = hists[:, ::-1].copy()
+    pairs = np.array([[0, 1], [2, 3], [1, 1], [3, 0]])
+    out64, out32 = np.empty(len(pairs)), np.empty(len(pairs))
+    _kernels.batch_distances(hists, reflected, pairs, 0.6, True, out64)
+    h32, r32 = hists.astype(np.float32), reflected.astype(np.float32)
+    _kernels.batch_distances(h32, r32, pairs, np.float32(0.6), True, out32)
+    np.testing.assert_allclose(out32, out64, rtol=1e-5)
+    assert out32[2] == 0.0  # a shape against itself
+    cost = np.empty((7, 7), np.float32)
+    _kernels.chi2_cost(h32[0], np.ascontiguousarray(h32[1].T), cost)
+    cost2 = np.concatenate([cost, cost], 1)
+    totals = np.empty(7, np.float32)
+    _kernels.dp_all_starts(cost2, np.float32(0.6), np.empty((2, 8, 7), np.float32), totals)
+    for s in range(7):
+        partner = np.empty(7, np.int64)
+        assert _kernels.dp_align(cost2, s, np.float32(0.6), partner) == totals[s]
