@@ -124,17 +124,16 @@ class Renderer:
         self._gx, self._gy = xs, ys
         # Pixel centres: low-res x_l sits at full-res (x_l + 0.5) * s - 0.5.
         self._off = (0.5 * self._sx - 0.5, 0.5 * self._sy - 0.5)
-        self.ink_level = [self._ink_level(im) for im in self.images]
+        self.ink_level = [self._ink_level(ink) for ink in self.inks]
         self._tables = {}
 
     @staticmethod
-    def _ink_level(image, is_ink=False):
+    def _ink_level(ink):
         """A robust darkness of the strokes: the 99.5th percentile of ink, to
         1/1024, from a histogram of every 3rd row and column (it is called on
         every frame, and a histogram is 5x cheaper than a partition)."""
-        sub = np.ascontiguousarray(image[::3, ::3])
-        ink = sub if is_ink else cv2.subtract(1.0, sub)
-        hist = cv2.calcHist([ink], [0], None, [1024], [0.0, 1.0 + 1e-6])
+        sub = np.ascontiguousarray(ink[::3, ::3])
+        hist = cv2.calcHist([sub], [0], None, [1024], [0.0, 1.0 + 1e-6])
         cum = np.cumsum(hist.ravel())
         b = int(np.searchsorted(cum, 0.995 * cum[-1]))
         return (b + 0.5) / 1024.0
@@ -221,32 +220,27 @@ class Renderer:
 
     def aligned(self, i, weights):
         """Sketch i warped to the interpolated shape, not blended."""
+        return cv2.subtract(1.0, self._aligned_ink(i, weights))
+
+    def _aligned_ink(self, i, weights):
         maps = self._backward_map(i, weights)
-        if maps is None:
-            return self.images[i]
-        return cv2.subtract(1.0, self._warp_ink(i, maps[1]))
+        return self.inks[i] if maps is None else self._warp_ink(i, maps[1])
 
     def render(self, weights, *, k=2.0, mode="blend", source=None, contrast=True):
         """One interpolated sketch for contributions ``weights`` (already checked)."""
-        out = self._render(weights, k, mode, source, contrast)
-        if isinstance(out, tuple):
-            ink, scale = out
-            if scale != 1.0:
-                ink = cv2.min(cv2.multiply(ink, scale), 1.0)
-            return cv2.subtract(1.0, ink)
-        return out
+        ink, scale = self._render(weights, k, mode, source, contrast)
+        if scale != 1.0:
+            ink = cv2.min(cv2.multiply(ink, scale), 1.0)
+        return cv2.subtract(1.0, ink)
 
     def render_u8(self, weights, *, k=2.0, mode="blend", source=None, contrast=True):
         """:meth:`render` as uint8 (0 = black ink, 255 = paper), for encoding."""
-        out = self._render(weights, k, mode, source, contrast)
-        if isinstance(out, tuple):
-            ink, scale = out
-            # 255 - 255 * scale * ink, rounded and saturated to 0..255 in one pass.
-            return cv2.addWeighted(ink, -255.0 * scale, ink, 0.0, 255.0, dtype=cv2.CV_8U)
-        return cv2.addWeighted(out, 255.0, out, 0.0, 0.0, dtype=cv2.CV_8U)
+        ink, scale = self._render(weights, k, mode, source, contrast)
+        # 255 - 255 * scale * ink, rounded and saturated to 0..255 in one pass.
+        return cv2.addWeighted(ink, -255.0 * scale, ink, 0.0, 255.0, dtype=cv2.CV_8U)
 
     def _render(self, weights, k, mode, source, contrast):
-        """The blend as (ink, contrast scale), or a finished float image."""
+        """The frame as (ink, contrast scale); ink is 1 - intensity."""
         check_number(k, "k", low=0.0, high=5.0)
         check_choice(mode, "mode", ("blend", "single"))
         weights = np.asarray(weights, np.float64)
@@ -254,10 +248,10 @@ class Renderer:
             if source is None:
                 source = int(np.argmax(weights))
             source = check_int(source, "source", low=0, high=self.n - 1)
-            return self.aligned(source, weights)
+            return self._aligned_ink(source, weights), 1.0
         contributors = [int(i) for i in np.flatnonzero(weights > 0)]
         if len(contributors) == 1:
-            return self.images[contributors[0]]
+            return self.inks[contributors[0]], 1.0
         top = int(np.argmax(weights))
         plain = k == 0 or self.n_scores <= 0
         maps = {i: self._backward_map(i, weights) for i in contributors}
@@ -286,7 +280,7 @@ class Renderer:
             # are as dark as the contributing sketches' strokes, and the
             # brightness does not pulse while the pointer moves.
             level = sum(float(weights[i]) * self.ink_level[i] for i in contributors)
-            now = self._ink_level(ink_sum, is_ink=True)
+            now = self._ink_level(ink_sum)
             if now > 1e-3:
                 scale = level / now
         return ink_sum, scale

@@ -57,7 +57,6 @@ class _Pattern:
     products land in the sparse normal matrix."""
 
     def __init__(self, interp, ink_i, support, step):
-        h, w = ink_i.shape
         mask = ink_i > support
         if step > 1:
             sub = np.zeros_like(mask)
