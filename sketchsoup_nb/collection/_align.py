@@ -16,12 +16,12 @@ least-squares solve.
 The pullback term needs an "initial configuration" p0. The paper takes it
 from the triplets' own optimal alignments (eq. 7), which are mutually
 inconsistent; here they are made consistent by chaining the pairwise
-similarity fits of consecutive images from the first one, and the result is
-moved by one global similarity so that the images keep, on average, their
-size, orientation and place (so the gauge stays near the input's). The pullback then only
-stops the solve from collapsing or drifting, as the paper intends: a
-sequence of one shape under similarity transforms starts, and ends, with
-zero energy.
+similarity fits (``sketchsoup_nb.shape.fit_similarity``) of consecutive
+images from the first one, and the result is moved by one global similarity
+so that the images keep, on average, their size, orientation and place (so
+the gauge stays near the input's). The pullback then only stops the solve
+from collapsing or drifting, as the paper intends: a sequence of one shape
+under similarity transforms starts, and ends, with zero energy.
 """
 
 import numpy as np
@@ -30,9 +30,10 @@ from scipy.sparse.linalg import spsolve
 
 from .._validate import check_finite, check_number
 from ..errors import InputError
+from ..shape import apply_similarity, compose_similarities, fit_similarity, similarity_matrix
 from ._smoothness import LAMBDA
 
-__all__ = ["align_similarities", "apply_similarity", "chained_similarities", "fit_similarity"]
+__all__ = ["GAMMA", "align_similarities", "chained_similarities"]
 
 #: The paper's pullback weight ("gamma = 1 ... empirically determined").
 GAMMA = 1.0
@@ -40,46 +41,6 @@ GAMMA = 1.0
 
 def _complex(p):
     return p[..., 0] + 1j * p[..., 1]
-
-
-def _matrix(r, t):
-    """The 2 x 3 real matrix of p -> r p + t (complex r, t)."""
-    return np.array([[r.real, -r.imag, t.real], [r.imag, r.real, t.imag]])
-
-
-def apply_similarity(matrix, points):
-    """Apply a 2 x 3 affine (here similarity) matrix to (..., 2) points."""
-    p = np.asarray(points, dtype=np.float64)
-    return p @ matrix[:, :2].T + matrix[:, 2]
-
-
-def _compose(outer, inner):
-    """The 2 x 3 matrix of ``outer(inner(p))``."""
-    return np.hstack(
-        [outer[:, :2] @ inner[:, :2], (outer[:, :2] @ inner[:, 2] + outer[:, 2])[:, None]]
-    )
-
-
-def fit_similarity(source, target):
-    """The similarity ``p -> r p + t`` that best maps ``source`` onto ``target``.
-
-    Parameters
-    ----------
-    source, target : array-like, (K, 2)
-        Corresponding points, K >= 2.
-
-    Returns
-    -------
-    ndarray of float64, (2, 3)
-        ``[[a, -b, tx], [b, a, ty]]`` minimising sum |R p + t - q|^2 (the
-        E_disp term of eq. 4 for one pair, closed form in complex numbers).
-    """
-    zs, zt = _complex(np.asarray(source, np.float64)), _complex(np.asarray(target, np.float64))
-    cs, ct = zs.mean(), zt.mean()
-    qs, qt = zs - cs, zt - ct
-    denom = float((np.abs(qs) ** 2).sum())
-    r = complex((qs.conj() * qt).sum() / denom) if denom > 0 else 1.0 + 0j
-    return _matrix(r, ct - r * cs)
 
 
 def chained_similarities(contours, backward):
@@ -106,19 +67,19 @@ def chained_similarities(contours, backward):
     poses = [np.hstack([np.eye(2), np.zeros((2, 1))])]
     for k in range(n - 1):
         step = fit_similarity(contours[k + 1], backward[k])
-        poses.append(_compose(poses[k], step))
+        poses.append(compose_similarities(poses[k], step))
     # The gauge: undo the chain's mean rotation and (geometric) mean scale, then
     # put the centroid of all contours back where it was.
     r = np.array([complex(p[0, 0], p[1, 0]) for p in poses])
     turn = np.sum(r / np.maximum(np.abs(r), 1e-300))
     unit = turn / abs(turn) if abs(turn) > 0 else 1.0
     factor = np.exp(-np.mean(np.log(np.maximum(np.abs(r), 1e-300)))) / unit
-    rotate = _matrix(complex(factor), 0j)
-    poses = [_compose(rotate, p) for p in poses]
+    rotate = similarity_matrix(complex(factor), 0j)
+    poses = [compose_similarities(rotate, p) for p in poses]
     moved = np.concatenate([apply_similarity(p, c) for p, c in zip(poses, contours, strict=True)])
     shift = np.concatenate(list(contours)).mean(0) - moved.mean(0)
-    gauge = _matrix(1.0 + 0j, complex(*shift))
-    return np.stack([_compose(gauge, p) for p in poses])
+    gauge = similarity_matrix(1.0 + 0j, complex(*shift))
+    return np.stack([compose_similarities(gauge, p) for p in poses])
 
 
 def _triplets(contours, forward, backward):
@@ -257,5 +218,5 @@ def align_similarities(contours, forward, backward, *, lam=LAMBDA, gamma=GAMMA, 
         r, t = complex(ak, bk), complex(tx, ty) * scale
         zc = complex(*centre)
         # Undo the normalisation: p -> scale * (r (p - c) / scale + t') + c.
-        out[k] = _matrix(r, t - r * zc + zc)
+        out[k] = similarity_matrix(r, t - r * zc + zc)
     return out

@@ -23,8 +23,7 @@ from .. import io
 from .._progress import Progress
 from .._validate import check_array_image, check_choice, check_int, check_number
 from ..errors import InputError
-from ..shape import contour, descriptor, foreground_mask, match
-from ..shape._match import OCCLUSION
+from ..shape import OCCLUSION, compose_similarities, contour, descriptor, foreground_mask, match
 from . import _align, _appearance, _morph, _wobble
 from ._smoothness import LAMBDA
 
@@ -423,7 +422,7 @@ class Sequence:
         w, h = (int(v) for v in np.maximum([w, h], np.ceil(1.06 * (hi - lo)) + 2))
         centre = 0.5 * (lo + hi)
         fit = np.array([[1.0, 0.0, (w - 1) / 2 - centre[0]], [0.0, 1.0, (h - 1) / 2 - centre[1]]])
-        transforms = np.stack([_align._compose(fit, t) for t in transforms])
+        transforms = np.stack([compose_similarities(fit, t) for t in transforms])
         images, masks = [], []
         for k, t in enumerate(transforms):
             bg = tuple(float(v) for v in self.backgrounds[k])

@@ -15,23 +15,56 @@ Jacobs' inner-distance shape context (PAMI 2007):
 the inner-distance (or plain) shape context of each, ``match`` aligns two
 shapes by circular dynamic programming, and ``distances`` does many pairs
 in parallel.
+
+For point sets that are not one contour (the stroke samples of a sketch),
+``shape_contexts`` computes Belongie et al.'s shape contexts, ``chi2_cost``
+compares them and ``hungarian_match`` assigns the points one to one. Both
+kinds of shape context use the bins ``N_DIST`` x ``N_THETA``.
+``fit_similarity`` fits a similarity transform to corresponding points;
+``similarity_matrix``, ``apply_similarity`` and ``compose_similarities``
+build, apply and chain such transforms.
 """
 
+from ._context import chi2_cost, hungarian_match, shape_contexts
 from ._contour import contour, foreground_mask
-from ._descriptors import Descriptor, descriptor, inner_distances, tangent_angles
+from ._descriptors import (
+    LOG_BASE,
+    N_DIST,
+    N_THETA,
+    Descriptor,
+    descriptor,
+    inner_distances,
+    tangent_angles,
+)
 from ._match import OCCLUSION, Match, cost_matrix, distances, full_correspondence, match
+from ._similarity import (
+    apply_similarity,
+    compose_similarities,
+    fit_similarity,
+    similarity_matrix,
+)
 
 __all__ = [
+    "LOG_BASE",
+    "N_DIST",
+    "N_THETA",
     "OCCLUSION",
     "Descriptor",
     "Match",
+    "apply_similarity",
+    "chi2_cost",
+    "compose_similarities",
     "contour",
     "cost_matrix",
     "descriptor",
     "distances",
+    "fit_similarity",
     "foreground_mask",
     "full_correspondence",
+    "hungarian_match",
     "inner_distances",
     "match",
+    "shape_contexts",
+    "similarity_matrix",
     "tangent_angles",
 ]

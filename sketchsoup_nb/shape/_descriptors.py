@@ -23,7 +23,23 @@ from ..errors import InputError
 from . import _kernels
 from ._contour import _signed_area, foreground_mask
 
-__all__ = ["Descriptor", "descriptor", "inner_distances", "tangent_angles"]
+__all__ = [
+    "LOG_BASE",
+    "N_DIST",
+    "N_THETA",
+    "Descriptor",
+    "descriptor",
+    "inner_distances",
+    "tangent_angles",
+]
+
+#: The histogram bins of every shape context in the package, of a contour
+#: (:func:`descriptor`) or of a point set (:func:`shape_contexts`): log-distance
+#: bins by angle bins, 5 by 12 as in Belongie et al. and Ling's demo.
+N_DIST = 5
+N_THETA = 12
+#: Base of the logarithmic distance bins of :func:`descriptor` (Ling: 1.5).
+LOG_BASE = 1.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,7 +151,16 @@ def inner_distances(contour, mask=None):
     return _shortest_paths(xy, visible)
 
 
-def descriptor(contour, mask=None, kind="idsc", *, n_dist=5, n_theta=12, log_base=1.5, soft=False):
+def descriptor(
+    contour,
+    mask=None,
+    kind="idsc",
+    *,
+    n_dist=N_DIST,
+    n_theta=N_THETA,
+    log_base=LOG_BASE,
+    soft=False,
+):
     """Inner-distance (or plain) shape context of every point of a contour.
 
     For point s, the other M - 1 points are binned by their distance from s

@@ -4,71 +4,29 @@ Shape context [BMP02] of each sample among all samples of its sketch (log-
 polar histograms, distances normalised by the mean pairwise distance), a
 Gaussian-weighted 9 x 9 patch appearance cost, combined linearly, then a
 bipartite (Hungarian) assignment that keeps only spatially local matches.
+The shape contexts, their chi-square cost and the assignment are the shape
+core's (:mod:`sketchsoup_nb.shape`); the patches and the combination are
+SketchSoup's.
 """
 
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
-from ..shape._kernels import chi2_cost as _chi2_kernel
+from ..shape import chi2_cost, hungarian_match, shape_contexts
 from ._preprocess import scale_of
 
-R_INNER, R_OUTER = 0.125, 2.0  # Belongie et al.'s radial range, in mean distances
-N_R, N_THETA = 5, 12
-
-
-def shape_contexts(points, *, n_r=N_R, n_theta=N_THETA, mean_dist=None):
-    """Log-polar shape context histograms of a point set (Belongie et al. 2002).
-
-    Parameters
-    ----------
-    points : (K, 2) array
-        x, y positions.
-    mean_dist : float, optional
-        Distance normalisation; default the mean over all point pairs
-        (scale invariance, section 3.2).
-
-    Returns
-    -------
-    hist : float32 (K, n_r * n_theta)
-        Each row sums to 1 (or 0 for a point with no neighbours in range).
-    mean_dist : float
-    """
-    p = np.asarray(points, np.float64)
-    k = len(p)
-    d = p[None, :, :] - p[:, None, :]
-    r = np.hypot(d[..., 0], d[..., 1])
-    if mean_dist is None:
-        mean_dist = float(r.sum() / max(1, k * (k - 1)))
-    mean_dist = max(mean_dist, 1e-9)
-    rn = r / mean_dist
-    edges = np.logspace(np.log10(R_INNER), np.log10(R_OUTER), n_r + 1)
-    r_bin = np.searchsorted(edges, rn, side="right") - 1
-    theta = np.mod(np.arctan2(d[..., 1], d[..., 0]), 2 * np.pi)
-    t_bin = np.minimum((theta / (2 * np.pi) * n_theta).astype(np.int64), n_theta - 1)
-    ok = (r_bin >= 0) & (r_bin < n_r) & ~np.eye(k, dtype=bool)
-    rows = np.broadcast_to(np.arange(k)[:, None], (k, k))[ok]
-    flat = rows * (n_r * n_theta) + r_bin[ok] * n_theta + t_bin[ok]
-    hist = np.bincount(flat, minlength=k * n_r * n_theta).reshape(k, n_r * n_theta)
-    hist = hist.astype(np.float32)
-    total = hist.sum(axis=1, keepdims=True)
-    np.divide(hist, total, out=hist, where=total > 0)
-    return hist, mean_dist
-
-
-def chi2_cost(ha, hb):
-    """Chi-square cost between every pair of histograms, 0.5 sum (a-b)^2/(a+b).
-
-    (Ka, B) and (Kb, B) give (Ka, Kb); the compiled kernel of the shape core
-    does the work (the same maths as for contours).
-    """
-    ha = np.ascontiguousarray(ha, np.float64)
-    hbt = np.ascontiguousarray(np.asarray(hb, np.float64).T)
-    out = np.empty((len(ha), hbt.shape[1]))
-    _chi2_kernel(ha, hbt, out)
-    return (0.5 * out).astype(np.float32)
+# shape_contexts and chi2_cost live in the shape core; named here too because
+# registration (and ``sketchsoup_nb.sketch``) take them with the rest of 3.2.
+__all__ = [
+    "PairMatch",
+    "chi2_cost",
+    "match_points",
+    "patch_cost",
+    "patch_descriptors",
+    "shape_contexts",
+]
 
 
 def patch_descriptors(image, points, *, size=9, sigma=None):
@@ -181,13 +139,7 @@ def match_points(
         cost = cost + distance_weight * (d2 / max_dist**2)
     big = 1e6
     cost = np.where(far, big, cost)
-    # Dummy columns let any row stay unmatched at outlier_cost.
-    full = np.concatenate([cost, np.full((len(rows), len(rows)), outlier_cost, cost.dtype)], 1)
-    r, c = linear_sum_assignment(full)
-    real = c < len(cols)
-    r, c = r[real], c[real]
-    keep = cost[r, c] < outlier_cost
-    r, c = r[keep], c[keep]
+    r, c = hungarian_match(cost, outlier_cost=outlier_cost)
     target[rows[r]] = cols[c]
     cost_out[rows[r]] = np.clip(cost[r, c] / outlier_cost, 0.0, 1.0)
     return PairMatch(target, cost_out)

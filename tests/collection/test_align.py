@@ -4,14 +4,10 @@ import cv2
 import numpy as np
 import pytest
 
-from sketchsoup_nb.collection._align import (
-    align_similarities,
-    apply_similarity,
-    chained_similarities,
-    fit_similarity,
-)
+from sketchsoup_nb.collection._align import align_similarities, chained_similarities
 from sketchsoup_nb.collection._sequence import Sequence, trajectory_energy
 from sketchsoup_nb.errors import InputError
+from sketchsoup_nb.shape import apply_similarity
 
 
 def _similarity(angle, scale, tx, ty):
@@ -71,12 +67,6 @@ def test_alignment_lowers_the_energy_of_noisy_trajectories():
     init = chained_similarities(shapes, shapes[:-1])
     start = np.stack([apply_similarity(o, s) for o, s in zip(init, shapes, strict=True)])
     assert after <= trajectory_energy(start[:-2], start[1:-1], start[2:], lam=4.0) + 1e-9
-
-
-def test_fit_similarity_is_exact_for_a_similarity():
-    base = _blob()
-    t = _similarity(0.4, 1.3, 5.0, -7.0)
-    np.testing.assert_allclose(fit_similarity(base, apply_similarity(t, base)), t, atol=1e-10)
 
 
 def test_bad_alignment_input():
