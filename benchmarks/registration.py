@@ -65,14 +65,6 @@ def dis_flow(a, b):
 BASELINES = {"identity": identity, "ECC affine": ecc_affine, "DIS optical flow": dis_flow}
 
 
-def error_at(field, points, targets):
-    h, w = field.shape[:2]
-    xi = np.clip(np.rint(points[:, 0]).astype(int), 0, w - 1)
-    yi = np.clip(np.rint(points[:, 1]).astype(int), 0, h - 1)
-    moved = points + field[yi, xi]
-    return float(np.median(np.hypot(*(moved - targets).T)))
-
-
 # -- cases ---------------------------------------------------------------------------------
 
 
@@ -83,17 +75,12 @@ def case_multiview(kinds, size=256, views=6):
         t0 = time.perf_counter()
         space = ss.register(data.images)
         seconds = time.perf_counter() - t0
-        errs = {name: [] for name in ["ours", *BASELINES]}
-        for i in range(views):
-            for j in range(views):
-                if i == j:
-                    continue
-                c = data.correspondences(i, j)
-                p, q = c[:, :2].astype(np.float64), c[:, 2:].astype(np.float64)
-                errs["ours"].append(error_at(space.warp_field(i, j), p, q))
-                for name, fn in BASELINES.items():
-                    errs[name].append(error_at(fn(data.images[i], data.images[j]), p, q))
-        rows[kind] = ({k: float(np.median(v)) for k, v in errs.items()}, seconds)
+        errs = {"ours": data.registration_error(space)}
+        for name, fn in BASELINES.items():
+            errs[name] = data.registration_error(
+                lambda i, j, fn=fn, im=data.images: fn(im[i], im[j])
+            )
+        rows[kind] = (errs, seconds)
     return rows
 
 
@@ -122,16 +109,13 @@ def case_deformed(n, amplitude, *, clicks=0):
     errs = {name: [] for name in ["ours", *BASELINES]}
     seconds = []
     for pair in _shoe_pairs(n, amplitude):
-        ys, xs = np.nonzero(pair.original < 0.5)
-        p = np.stack([xs, ys], 1).astype(np.float64)
-        q = p + pair.truth[ys, xs]
         corr = {(0, 1): _clicks(pair, clicks)} if clicks else None
         t0 = time.perf_counter()
         space = ss.register([pair.original, pair.deformed], corr)
         seconds.append(time.perf_counter() - t0)
-        errs["ours"].append(error_at(space.warp_field(0, 1), p, q))
+        errs["ours"].append(pair.registration_error(space.warp_field(0, 1)))
         for name, fn in BASELINES.items():
-            errs[name].append(error_at(fn(pair.original, pair.deformed), p, q))
+            errs[name].append(pair.registration_error(fn(pair.original, pair.deformed)))
     return {k: float(np.median(v)) for k, v in errs.items()}, float(np.median(seconds))
 
 

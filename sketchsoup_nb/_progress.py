@@ -2,8 +2,10 @@
 
 ``progress`` may be None (silent), True (a ``tqdm.auto`` bar), a ``tqdm``-like
 object (anything with ``update``), or a callable ``progress(done, total)``
-(the same convention as the dataset downloads). A tqdm bar also shows the
-stage that is running.
+(the same convention as the dataset downloads). ``total`` is None when the
+number of steps is not known in advance (a stream of frames); a callable
+then gets ``progress(done, None)``. A tqdm bar also shows the stage that is
+running.
 """
 
 
@@ -18,7 +20,7 @@ class Progress:
             progress = tqdm(total=total, desc=stage, leave=False)
             self._own = True
         self._target = progress
-        self.total = int(total)
+        self.total = None if total is None else int(total)
         self.done = 0
         self.stage = stage
         if hasattr(progress, "reset") and not self._own:

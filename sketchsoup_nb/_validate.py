@@ -15,6 +15,7 @@ import numpy as np
 from .errors import InputError
 
 __all__ = [
+    "MAX_PIXELS",
     "check_array_image",
     "check_choice",
     "check_finite",
@@ -24,6 +25,13 @@ __all__ = [
     "check_weights",
     "describe",
 ]
+
+#: Largest image accepted, in pixels (width x height), when a check is given
+#: no ``max_pixels``. It is read at every call, so changing it (as
+#: ``sketchsoup_nb.io.MAX_PIXELS``, which reads and writes this value) takes
+#: effect at once; the environment variable ``SKETCHSOUP_MAX_PIXELS`` sets it
+#: at import.
+MAX_PIXELS = int(os.environ.get("SKETCHSOUP_MAX_PIXELS", 40_000_000))
 
 
 def describe(name):
@@ -132,7 +140,7 @@ def check_array_image(image, name, *, min_side=8, max_pixels=None):
         raise InputError(
             f"{name} is {w}x{h} pixels: images must be at least {min_side} pixels on each side"
         )
-    limit = max_pixels if max_pixels is not None else _default_max_pixels()
+    limit = max_pixels if max_pixels is not None else MAX_PIXELS
     if h * w > limit:
         raise InputError(
             f"{name} has {h * w / 1e6:.1f} megapixels, over the limit of {limit / 1e6:.1f}: "
@@ -160,13 +168,6 @@ def check_array_image(image, name, *, min_side=8, max_pixels=None):
             "in [0, 1] (divide by 255 for 8-bit data)"
         )
     return image.astype(np.float32, copy=False)
-
-
-def _default_max_pixels():
-    # Imported lazily so that io.MAX_PIXELS can be changed at run time.
-    from . import io
-
-    return io.MAX_PIXELS
 
 
 def check_weights(weights, name, n, *, tol=1e-6):

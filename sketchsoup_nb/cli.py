@@ -17,6 +17,14 @@ from .errors import SketchSoupError
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
+#: What ``samples`` (and the demo) generate: views of each sketched object,
+#: ground-truth points kept per pair of views in ``correspondences.json``,
+#: images of each silhouette family and their largest side in pixels.
+SAMPLE_VIEWS, SAMPLE_MAX_POINTS = 6, 200
+SAMPLE_SILHOUETTES, SAMPLE_SILHOUETTE_SIDE = 120, 256
+#: Most images per row of a sequence's contact sheet.
+SHEET_MAX_COLUMNS = 10
+
 
 class _Parser(argparse.ArgumentParser):
     """argparse that reports bad usage like our other errors (one line, status 2)."""
@@ -53,15 +61,17 @@ def _write_samples(out, *, seed, size, quiet):
         for group, name in jobs:
             folder = out / group / name
             if group == "sketches":
-                data = synthetic_sketches(name, views=6, seed=seed, size=size)
+                data = synthetic_sketches(name, views=SAMPLE_VIEWS, seed=seed, size=size)
                 paths = data.save(folder)
                 io.save_correspondences(
                     folder / "correspondences.json",
-                    data.all_correspondences(max_points=200),
+                    data.all_correspondences(max_points=SAMPLE_MAX_POINTS),
                     names=[Path(p).stem for p in paths if Path(p).suffix == ".png"],
                 )
             else:
-                data = synthetic_silhouettes(120, name, seed=seed, size=min(size, 256))
+                data = synthetic_silhouettes(
+                    SAMPLE_SILHOUETTES, name, seed=seed, size=min(size, SAMPLE_SILHOUETTE_SIDE)
+                )
                 data.save(folder)
             written[(group, name)] = (folder, data)
             bar.update(1)
@@ -116,6 +126,7 @@ def cmd_render(args):
     import numpy as np
 
     from . import io
+    from ._validate import check_weights
     from .errors import InputError
     from .sketch import SketchSpace
 
@@ -128,7 +139,7 @@ def cmd_render(args):
         weights = np.array(_floats(args.weights, "--weights", space.n))
     image = space.render(weights, k=args.k, mode=args.mode, source=args.source)
     io.save_image(args.out, image)
-    shown = ", ".join(f"{w:.2f}" for w in space._weights(weights))
+    shown = ", ".join(f"{w:.2f}" for w in check_weights(weights, "weights", space.n))
     print(f"rendered weights [{shown}] with k={args.k:g} to {args.out}")
     return 0
 
@@ -173,7 +184,9 @@ def _write_sequence(coll, ids, args, what):
         out.write_text(json.dumps({"ids": ids, "energy": coll.energy(ids)}, indent=1) + "\n")
     else:
         out.write_text("".join(f"{i}\n" for i in ids))
-    sheet = io.contact_sheet(coll.images(ids), columns=min(10, len(ids)), labels=ids)
+    sheet = io.contact_sheet(
+        coll.images(ids), columns=min(SHEET_MAX_COLUMNS, len(ids)), labels=ids
+    )
     io.save_image(args.sheet, sheet)
     print(
         f"{what} of {len(ids)} images (energy {coll.energy(ids):.4g}): {' '.join(ids)}\n"
@@ -297,12 +310,28 @@ def cmd_flipbook(args):
 
 # -- demo -----------------------------------------------------------------------------------
 
+#: Silhouettes of each family on its contact sheet (evenly spread over the
+#: hidden parameter), and per row.
+DEMO_SILHOUETTES, DEMO_SILHOUETTE_COLUMNS = 24, 8
+#: The demo's collections: leaves (one hidden parameter), fish (two), their
+#: side in pixels, and the neighbours per image of their graphs.
+DEMO_LEAVES, DEMO_FISH, DEMO_SIDE, DEMO_K = 48, 40, 160, 6
+#: Frames between two sketches of the design-space tour, and its speed.
+DEMO_TOUR_STEPS, DEMO_TOUR_FPS = 8, 10
+#: Frames between two images of the fish morph, and its speed.
+DEMO_MORPH_STEPS, DEMO_MORPH_FPS = 6, 12
+#: Images of the flip-book's exploration, and its speed.
+DEMO_FLIPBOOK_LENGTH, DEMO_FLIPBOOK_FPS = 16, 5
+#: Most images per row of the demo's path sheet.
+DEMO_PATH_COLUMNS = 8
+
 
 def _demo_samples(out, ctx):
     """Contact sheets of the generated sample data, with ground truth."""
     import numpy as np
 
     from . import io
+    from .sketch import correspondence_picture
 
     figures = []
     for (group, name), (_, data) in ctx["samples"].items():
@@ -317,7 +346,10 @@ def _demo_samples(out, ctx):
             figures.append(
                 (f"Generated sketches: {name}", path, "six views drawn like quick design sketches")
             )
-            pair = _correspondence_picture(data, 0, min(2, len(data.images) - 1))
+            j = min(2, len(data.images) - 1)
+            pair = correspondence_picture(
+                data.images[0], data.images[j], data.correspondences(0, j)
+            )
             path = out / f"sketches_{name}_truth.png"
             io.save_image(path, pair)
             figures.append(
@@ -328,10 +360,11 @@ def _demo_samples(out, ctx):
                 )
             )
         else:
-            order = np.argsort(data.params[:, 0])[:: max(1, len(data.images) // 24)][:24]
+            step = max(1, len(data.images) // DEMO_SILHOUETTES)
+            order = np.argsort(data.params[:, 0])[::step][:DEMO_SILHOUETTES]
             sheet = io.contact_sheet(
                 [data.images[i] for i in order],
-                columns=8,
+                columns=DEMO_SILHOUETTE_COLUMNS,
                 labels=[f"{data.params[i, 0]:.2f}" for i in order],
             )
             path = out / f"silhouettes_{name}.png"
@@ -346,36 +379,10 @@ def _demo_samples(out, ctx):
     return figures
 
 
-def _correspondence_picture(data, i, j, max_points=60):
-    """Two views side by side with matching ground-truth points in matching colours."""
-    import cv2
-    import numpy as np
-
-    from . import io
-
-    pts = data.correspondences(i, j)
-    if len(pts) > max_points:
-        pts = pts[np.linspace(0, len(pts) - 1, max_points).astype(int)]
-    a = io._to_uint8(data.images[i], "view")
-    b = io._to_uint8(data.images[j], "view")
-    canvas = np.concatenate([a, np.full((a.shape[0], 8), 255, np.uint8), b], axis=1)
-    canvas = cv2.cvtColor(canvas, cv2.COLOR_GRAY2RGB)
-    off = a.shape[1] + 8
-    r = max(2, a.shape[0] // 120)
-    for k, (xi, yi, xj, yj) in enumerate(pts):
-        hue = int(180 * k / max(1, len(pts)))
-        color = cv2.cvtColor(np.uint8([[[hue, 220, 230]]]), cv2.COLOR_HSV2RGB)[0, 0].tolist()
-        cv2.circle(canvas, (int(round(xi)), int(round(yi))), r, color, -1, cv2.LINE_AA)
-        cv2.circle(canvas, (int(round(xj)) + off, int(round(yj))), r, color, -1, cv2.LINE_AA)
-    return canvas
-
-
 def _demo_registration(out, ctx):
     """Register the generated mug views; pictures of matches and warps."""
-    import numpy as np
-
     from . import io
-    from .sketch import match_picture, overlay_picture, register
+    from .sketch import match_picture, register, warps_picture
 
     _, data = ctx["samples"][("sketches", "mug")]
     with _progress("register", quiet=ctx["quiet"]) as bar:
@@ -395,11 +402,8 @@ def _demo_registration(out, ctx):
                 f"(red 0, green {n - 2} = confirmed by every other view)",
             )
         )
-    rows = []
-    for i in range(n):
-        rows.append(np.concatenate([overlay_picture(space, i, j) for j in range(n) if j != i], 1))
     path = out / "register_warps.png"
-    io.save_image(path, np.concatenate(rows, 0))
+    io.save_image(path, warps_picture(space))
     figures.append(
         (
             "Every view warped onto every other",
@@ -407,21 +411,7 @@ def _demo_registration(out, ctx):
             "row i, column j: view i moved by its warp W_ij (blue) over view j (grey)",
         )
     )
-    truth = []
-    for i in range(n):
-        for j in range(n):
-            c = data.correspondences(i, j) if i != j else np.zeros((0, 4))
-            if len(c):
-                f = space.warp_field(i, j)
-                xi = np.clip(np.rint(c[:, :2]).astype(int), 0, np.array(space.shape[::-1]) - 1)
-                moved = c[:, :2] + f[xi[:, 1], xi[:, 0]]
-                truth.append(
-                    (
-                        np.median(np.hypot(*(moved - c[:, 2:]).T)),
-                        np.median(np.hypot(*(c[:, :2] - c[:, 2:]).T)),
-                    )
-                )
-    err, ident = np.median(np.array(truth), 0)
+    err, ident = data.registration_error(space), data.registration_error()
     ctx["notes"].append(
         f"Registration of {n} mug views: median error at ground-truth points {err:.1f} px "
         f"(no registration: {ident:.1f} px)."
@@ -461,9 +451,10 @@ def _demo_design_space(out, ctx):
         )
     )
     path = out / "tour.gif"
-    frames = space.tour(8)
+    frames = space.tour(DEMO_TOUR_STEPS)
+    # Every other pixel: half the size keeps the GIF small.
     small = (np.asarray(f)[::2, ::2] for f in frames)
-    io.save_animation(small, path, fps=10)
+    io.save_animation(small, path, fps=DEMO_TOUR_FPS)
     figures.append(("A tour of the design space", path, "a loop visiting every sketch"))
     return figures
 
@@ -472,31 +463,29 @@ def _demo_collection(out, ctx):
     """A generated leaf family: its graph G and the smooth path between its extremes."""
     import warnings
 
-    import numpy as np
-    from scipy.stats import kendalltau
-
     from . import io
-    from .collection import Collection
+    from .collection import Collection, graph_picture
     from .datasets import synthetic_silhouettes
 
-    data = synthetic_silhouettes(48, "leaf", seed=ctx.get("seed", 0), size=160, dims=1)
+    data = synthetic_silhouettes(
+        DEMO_LEAVES, "leaf", seed=ctx.get("seed", 0), size=DEMO_SIDE, dims=1
+    )
     folder = out / "collection" / "leaves_dims1"
     data.save(folder)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         coll = Collection.from_folder(folder, cache=out / "collection" / "cache.sqlite")
     with _progress("collection", quiet=ctx["quiet"]) as bar:
-        graph = coll.build_graph(k=6, progress=bar)
-        value = {name: float(p[0]) for name, p in zip(data.names, data.params, strict=True)}
-        lo = min(value, key=value.get)
-        hi = max(value, key=value.get)
-        path = coll.smooth_path(lo, hi, progress=bar)
-    tau = kendalltau(np.arange(len(path)), [value[i] for i in path]).statistic
-    picture = _graph_picture(graph, value, path)
+        graph = coll.build_graph(k=DEMO_K, progress=bar)
+        value = data.values()
+        path = coll.smooth_path(*data.extremes(), progress=bar)
+    tau = data.kendall_tau(path)
     gpath = out / "collection_graph.png"
-    io.save_image(gpath, picture)
+    io.save_image(gpath, graph_picture(graph, value, path))
     sheet = io.contact_sheet(
-        coll.images(path), columns=min(8, len(path)), labels=[f"{value[i]:.2f}" for i in path]
+        coll.images(path),
+        columns=min(DEMO_PATH_COLUMNS, len(path)),
+        labels=[f"{value[i]:.2f}" for i in path],
     )
     spath = out / "collection_path.png"
     io.save_image(spath, sheet)
@@ -508,7 +497,7 @@ def _demo_collection(out, ctx):
     coll.close()
     return [
         (
-            "The shape-similarity graph G (k = 6)",
+            f"The shape-similarity graph G (k = {DEMO_K})",
             gpath,
             "spring layout; node colour is the hidden parameter (dark blue 0, yellow 1), "
             "red edges are the smooth path between the two extremes",
@@ -524,24 +513,27 @@ def _demo_collection(out, ctx):
 def _demo_morph(out, ctx):
     """A data-driven morph, a flip-book and the stages of a sequence (paper sections 5-7)."""
     from . import io
+    from .collection import Collection
     from .datasets import synthetic_silhouettes
 
-    data = synthetic_silhouettes(40, "fish", seed=ctx.get("seed", 0), size=160, dims=2)
+    data = synthetic_silhouettes(
+        DEMO_FISH, "fish", seed=ctx.get("seed", 0), size=DEMO_SIDE, dims=2
+    )
     folder = out / "collection" / "fish"
     data.save(folder)
-    from .collection import Collection
-
     coll = Collection.from_folder(folder, cache=out / "collection" / "cache.sqlite")
     with _progress("morph", quiet=ctx["quiet"]) as bar:
-        coll.build_graph(k=6, progress=bar)
-        depth = {n: float(p[0]) for n, p in zip(data.names, data.params, strict=True)}
-        lo, hi = min(depth, key=depth.get), max(depth, key=depth.get)
+        coll.build_graph(k=DEMO_K, progress=bar)
+        lo, hi = data.extremes()
         ids = coll.smooth_path(lo, hi, progress=bar)
         seq = coll.sequence(ids, progress=bar)
         morph = out / "morph.gif"
-        io.save_animation(seq.iter_frames(6, textures="ends"), morph, fps=12)
+        io.save_animation(
+            seq.iter_frames(DEMO_MORPH_STEPS, textures="ends"), morph, fps=DEMO_MORPH_FPS
+        )
         flip = out / "flipbook.gif"
-        io.save_animation(coll.flipbook(coll.explore(lo, 16), progress=bar), flip, fps=5)
+        frames = coll.flipbook(coll.explore(lo, DEMO_FLIPBOOK_LENGTH), progress=bar)
+        io.save_animation(frames, flip, fps=DEMO_FLIPBOOK_FPS)
     stages = out / "sequence_stages.png"
     io.save_image(stages, seq.before_after_figure())
     ctx["notes"].append(
@@ -560,31 +552,6 @@ def _demo_morph(out, ctx):
         ("A data-driven morph (textures of the two ends)", morph, "section 7.1"),
         ("A flip-book of an exploration sequence", flip, "section 7.2"),
     ]
-
-
-def _graph_picture(graph, value, path, size=720):
-    """G drawn with OpenCV: spring layout, nodes coloured by ``value``, ``path`` in red."""
-    import cv2
-    import networkx as nx
-    import numpy as np
-
-    pos = nx.spring_layout(graph, seed=0, weight=None)
-    xy = np.array([pos[v] for v in graph.nodes])
-    lo, hi = xy.min(0), xy.max(0)
-    scale = (size - 60) / max(float((hi - lo).max()), 1e-9)
-    px = {v: tuple(int(c) for c in (np.asarray(pos[v]) - lo) * scale + 30) for v in graph.nodes}
-    canvas = np.full((size, size, 3), 255, np.uint8)
-    for u, v in graph.edges:
-        cv2.line(canvas, px[u], px[v], (190, 190, 190), 1, cv2.LINE_AA)
-    for u, v in zip(path, path[1:], strict=False):
-        cv2.line(canvas, px[u], px[v], (220, 30, 30), 3, cv2.LINE_AA)
-    colours = cv2.applyColorMap(
-        np.array([[int(255 * value[v]) for v in graph.nodes]], np.uint8), cv2.COLORMAP_VIRIDIS
-    )[0][:, ::-1]
-    for v, c in zip(graph.nodes, colours, strict=True):
-        cv2.circle(canvas, px[v], 7, tuple(int(x) for x in c), -1, cv2.LINE_AA)
-        cv2.circle(canvas, px[v], 7, (60, 60, 60), 1, cv2.LINE_AA)
-    return canvas
 
 
 #: The stages the demo runs, in order. Each takes the output folder and a
@@ -649,6 +616,14 @@ def cmd_demo(args):
 
 
 def build_parser():
+    """The argument parser of every sub-command, each bound to its ``cmd_*`` function.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        Parsed arguments carry ``func`` (the sub-command to run) and
+        ``command`` (its name, None when none was given).
+    """
     parser = _Parser(
         prog="sketchsoup-nb",
         description="Explore collections of drawings and images: SketchSoup, smooth sequences.",

@@ -17,6 +17,8 @@ the canvas map back to the original file and back again.
 import contextlib
 import json
 import os
+import sys
+import types
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,12 +26,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from . import _validate
+from ._images import UINT8_MAX, to_uint8
+from ._progress import Progress
 from ._validate import check_array_image, check_choice, check_finite, check_int, check_number
 from .errors import FormatError, InputError
 
 __all__ = [
     "IMAGE_EXTENSIONS",
-    "MAX_PIXELS",
+    "MAX_PIXELS",  # noqa: F822 -- a property of the module's class, see _IoModule
     "CanvasTransform",
     "Sketches",
     "list_images",
@@ -45,10 +50,33 @@ __all__ = [
 
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 
-#: Largest image accepted, in pixels (width x height). Change it here for the
-#: whole session, pass ``max_pixels=`` to a reader, or set the environment
-#: variable ``SKETCHSOUP_MAX_PIXELS`` before import.
-MAX_PIXELS = int(os.environ.get("SKETCHSOUP_MAX_PIXELS", 40_000_000))
+
+class _IoModule(types.ModuleType):
+    """This module, with :data:`MAX_PIXELS` forwarded to the one limit in ``_validate``.
+
+    The limit lives beside the checks that apply it (so that ``_validate``
+    need not import this module); this property keeps ``io.MAX_PIXELS``
+    readable and settable, with effect on every reader and check.
+    """
+
+    @property
+    def MAX_PIXELS(self):
+        """Largest image accepted, in pixels (width x height).
+
+        Change it here for the whole session, pass ``max_pixels=`` to a
+        reader, or set the environment variable ``SKETCHSOUP_MAX_PIXELS``
+        before import.
+        """
+        return _validate.MAX_PIXELS
+
+    @MAX_PIXELS.setter
+    def MAX_PIXELS(self, value):
+        _validate.MAX_PIXELS = value
+
+
+# Module attributes can be properties only through the module's class
+# (Python reference, "Customizing module attribute access").
+sys.modules[__name__].__class__ = _IoModule
 
 #: A pixel is ink when it is darker than this (sketches are dark on white).
 INK_THRESHOLD = 0.5
@@ -158,7 +186,7 @@ def read_image(path, *, mode="rgb", max_pixels=None):
     data = path.read_bytes()
     if not data:
         raise InputError(f"image file '{path}' is empty (0 bytes): re-export or re-copy it")
-    limit = MAX_PIXELS if max_pixels is None else max_pixels
+    limit = _validate.MAX_PIXELS if max_pixels is None else max_pixels
     size = _image_size(path, data)
     if size is not None and size[0] * size[1] > limit:
         raise InputError(
@@ -302,7 +330,7 @@ def load_sketches(source, *, size=None, max_pixels=None, min_count=2):
     >>> b = np.ones((50, 50), np.float32); b[25, 5:45] = 0
     >>> s = load_sketches([a, b])
     >>> s.shape, len(s)
-    ((50, 60), 2)
+    ((50, 62), 2)
     """
     if size is not None:
         size = check_int(size, "size", low=_MIN_SIDE, high=1 << 15)
@@ -436,12 +464,12 @@ def _to_uint8(image, name):
         return image
     check_finite(image, name)
     if image.dtype == bool:
-        return image.astype(np.uint8) * 255
+        return image.astype(np.uint8) * np.uint8(UINT8_MAX)
     if image.dtype.kind in "iu":
-        if image.min() < 0 or image.max() > 255:
+        if image.min() < 0 or image.max() > UINT8_MAX:
             raise InputError(f"{name} has integer values outside 0..255; use uint8 or floats")
         return image.astype(np.uint8)
-    return (np.clip(image, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+    return to_uint8(image)
 
 
 def _check_out_path(path, name, extensions):
@@ -478,6 +506,11 @@ def save_image(path, image):
 
 ANIMATION_EXTENSIONS = (".gif", ".mp4")
 
+#: Frame rates :func:`save_animation` accepts, in frames per second.
+MIN_FPS, MAX_FPS = 0.1, 240
+#: imageio-ffmpeg's quality for H.264, on its 0 (worst) to 10 (best) scale.
+MP4_QUALITY = 8
+
 
 def save_animation(frames, path, fps=12, *, loop=True, progress=None):
     """Write frames to a GIF or an MP4 file, one frame at a time.
@@ -494,21 +527,37 @@ def save_animation(frames, path, fps=12, *, loop=True, progress=None):
         Frames per second.
     loop : bool
         Whether a GIF loops forever.
-    progress : callable or tqdm, optional
-        Called with the number of frames written so far, or updated by one
-        per frame.
+    progress : callable, tqdm or True, optional
+        As everywhere in the package (:mod:`sketchsoup_nb._progress`): a
+        callable is called as ``progress(done, total)`` after every frame,
+        ``total`` being ``len(frames)``, or None when ``frames`` is a
+        generator; a tqdm bar is advanced by one per frame.
 
     Returns
     -------
     int
         The number of frames written.
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile, os
+    >>> from sketchsoup_nb.io import save_animation
+    >>> path = os.path.join(tempfile.mkdtemp(), "a.gif")
+    >>> frames = [np.full((8, 8), v, np.float32) for v in (0.0, 0.5, 1.0)]
+    >>> save_animation(frames, path, fps=4, progress=lambda done, total: print(done, total))
+    1 3
+    2 3
+    3 3
+    3
     """
     import imageio.v2 as imageio
 
     path = _check_out_path(path, "animation path", ANIMATION_EXTENSIONS)
-    fps = check_number(fps, "fps", low=0.1, high=240)
+    fps = check_number(fps, "fps", low=MIN_FPS, high=MAX_FPS)
+    total = len(frames) if hasattr(frames, "__len__") else None
     tmp = path.with_name(path.stem + ".part" + path.suffix)
     if path.suffix.lower() == ".gif":
+        # Pillow takes the frame duration in milliseconds; loop=0 is "forever".
         writer = imageio.get_writer(tmp, mode="I", duration=1000.0 / fps, loop=0 if loop else 1)
     else:
         writer = imageio.get_writer(
@@ -516,11 +565,12 @@ def save_animation(frames, path, fps=12, *, loop=True, progress=None):
             fps=fps,
             codec="libx264",
             pixelformat="yuv420p",
-            quality=8,
+            quality=MP4_QUALITY,
             macro_block_size=1,
             ffmpeg_log_level="error",
         )
     count, shape = 0, None
+    bar = Progress(progress, total, f"writing {path.name}")
     try:
         for i, frame in enumerate(frames):
             f = _to_uint8(frame, f"frames[{i}]")
@@ -540,26 +590,19 @@ def save_animation(frames, path, fps=12, *, loop=True, progress=None):
                 f = np.pad(f, ((0, f.shape[0] % 2), (0, f.shape[1] % 2), (0, 0)), mode="edge")
             writer.append_data(f)
             count += 1
-            _report(progress, count)
+            bar.step()
     except BaseException:
         writer.close()
         tmp.unlink(missing_ok=True)
         raise
+    finally:
+        bar.close()
     writer.close()
     if count == 0:
         tmp.unlink(missing_ok=True)
         raise InputError(f"no frames to write to '{path}'")
     os.replace(tmp, path)
     return count
-
-
-def _report(progress, count):
-    if progress is None:
-        return
-    if hasattr(progress, "update"):
-        progress.update(1)
-    else:
-        progress(count)
 
 
 CORRESPONDENCE_FORMAT = "sketchsoup_nb.correspondences"
@@ -640,6 +683,14 @@ def load_correspondences(path):
     return out
 
 
+#: Largest default cell side of :func:`contact_sheet`, in pixels.
+SHEET_MAX_CELL = 256
+#: Height of the caption band under each cell, and the baseline of its text.
+SHEET_LABEL_HEIGHT, SHEET_LABEL_BASELINE = 18, 13
+#: Caption font scale (OpenCV's Hershey simplex) and colour (RGB).
+SHEET_FONT_SCALE, SHEET_TEXT_COLOUR = 0.4, (40, 40, 40)
+
+
 def contact_sheet(images, *, columns=None, labels=None, cell=None, gap=4, background=1.0):
     """Tile images into one RGB picture, optionally with a label under each.
 
@@ -652,7 +703,8 @@ def contact_sheet(images, *, columns=None, labels=None, cell=None, gap=4, backgr
     labels : sequence of str, optional
         One short caption per image.
     cell : int, optional
-        Side of a cell in pixels (default: the largest image side, at most 256).
+        Side of a cell in pixels (default: the largest image side, at most
+        :data:`SHEET_MAX_CELL`).
 
     Returns
     -------
@@ -665,9 +717,9 @@ def contact_sheet(images, *, columns=None, labels=None, cell=None, gap=4, backgr
     n = len(images)
     columns = columns or int(np.ceil(np.sqrt(n)))
     rows = int(np.ceil(n / columns))
-    cell = cell or min(256, max(max(np.asarray(im).shape[:2]) for im in images))
-    label_h = 18 if labels else 0
-    bg = int(round(background * 255))
+    cell = cell or min(SHEET_MAX_CELL, max(max(np.asarray(im).shape[:2]) for im in images))
+    label_h = SHEET_LABEL_HEIGHT if labels else 0
+    bg = int(to_uint8(background))
     sheet = np.full(
         (rows * (cell + label_h + gap) + gap, columns * (cell + gap) + gap, 3), bg, np.uint8
     )
@@ -690,10 +742,13 @@ def contact_sheet(images, *, columns=None, labels=None, cell=None, gap=4, backgr
             cv2.putText(
                 sheet,
                 str(labels[k])[: max(4, cell // 8)],
-                (gap + c * (cell + gap) + 2, gap + r * (cell + label_h + gap) + cell + 13),
+                (
+                    gap + c * (cell + gap) + 2,
+                    gap + r * (cell + label_h + gap) + cell + SHEET_LABEL_BASELINE,
+                ),
                 cv2.FONT_HERSHEY_SIMPLEX,
-                0.4,
-                (40, 40, 40),
+                SHEET_FONT_SCALE,
+                SHEET_TEXT_COLOUR,
                 1,
                 cv2.LINE_AA,
             )

@@ -184,6 +184,22 @@ def test_pixel_cap_is_checked_before_decoding(tmp_path, monkeypatch):
     _assert_names(e, "sketches[0]", "megapixels")
 
 
+def test_max_pixels_is_one_limit_for_every_check(monkeypatch):
+    from sketchsoup_nb import _validate
+    from sketchsoup_nb.shape import foreground_mask  # a check outside io
+
+    assert io.MAX_PIXELS == _validate.MAX_PIXELS
+    big = np.ones((200, 300), np.float32)
+    monkeypatch.setattr(io, "MAX_PIXELS", 10_000)
+    assert io.MAX_PIXELS == _validate.MAX_PIXELS == 10_000
+    with pytest.raises(InputError, match="megapixels"):
+        _validate.check_array_image(big, "image")
+    with pytest.raises(InputError, match="megapixels"):
+        foreground_mask(big)
+    io.MAX_PIXELS = 1_000_000  # a plain assignment works too (monkeypatch restores it)
+    assert _validate.check_array_image(big, "image").shape == (200, 300)
+
+
 def test_unsupported_extension(tmp_path):
     p = tmp_path / "drawing.gif"
     p.write_bytes(b"GIF89a")
@@ -364,6 +380,26 @@ def test_mp4_round_trip_with_odd_size(tmp_path):
     assert len(back) == 8
     assert back[0].shape[:2] == (34, 48)
     assert np.abs(back[3][:33, :47].astype(int) - frames[3].astype(int)).mean() < 10
+
+
+def test_animation_progress_is_done_and_total(tmp_path):
+    calls = []
+    ss.save_animation(_frames(3), tmp_path / "a.gif", progress=lambda d, t: calls.append((d, t)))
+    assert calls == [(1, 3), (2, 3), (3, 3)]
+    calls.clear()
+    stream = (f for f in _frames(2))
+    ss.save_animation(stream, tmp_path / "b.gif", progress=lambda d, t: calls.append((d, t)))
+    assert calls == [(1, None), (2, None)]  # a generator has no length
+
+    class Bar:
+        n = 0
+
+        def update(self, k):
+            self.n += k
+
+    bar = Bar()
+    ss.save_animation(_frames(4), tmp_path / "c.gif", progress=bar)
+    assert bar.n == 4
 
 
 def test_animation_bad_frames_leave_nothing(tmp_path):

@@ -9,7 +9,9 @@ graph L(G), whose edges are triplets weighed by their smoothness energy
 """
 
 from ._collection import Collection
+from ._morph import texture_anchors
 from ._paths import LineGraph, explore, line_graph, path_energy, smooth_path, smooth_tour
+from ._pictures import graph_picture
 from ._sequence import Sequence, trajectory_energy
 from ._smoothness import LAMBDA, smoothness_energy
 
@@ -20,9 +22,11 @@ __all__ = [
     "Sequence",
     "trajectory_energy",
     "explore",
+    "graph_picture",
     "line_graph",
     "path_energy",
     "smooth_path",
     "smooth_tour",
     "smoothness_energy",
+    "texture_anchors",
 ]

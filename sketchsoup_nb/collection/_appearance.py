@@ -20,6 +20,7 @@ import scipy.sparse as sp
 from scipy.ndimage import map_coordinates
 from scipy.sparse.linalg import splu
 
+from .._images import UINT8_MAX, to_uint8
 from .._validate import check_int
 from ..errors import InputError
 
@@ -145,14 +146,14 @@ def membrane_field(shape, contour, partners, *, size=MEMBRANE_SIZE, density=4):
 def to_lab(image):
     """RGB (uint8, or float in [0, 1]) to float32 CIELAB (L in [0, 100]) via OpenCV."""
     img = np.asarray(image)
-    f = img.astype(np.float32) / 255.0 if img.dtype == np.uint8 else img.astype(np.float32)
+    f = img.astype(np.float32) / UINT8_MAX if img.dtype == np.uint8 else img.astype(np.float32)
     return cv2.cvtColor(f, cv2.COLOR_RGB2Lab)
 
 
 def from_lab(lab):
     """float32 CIELAB to uint8 RGB (clipped to the gamut)."""
     rgb = cv2.cvtColor(np.asarray(lab, np.float32), cv2.COLOR_Lab2RGB)
-    return np.clip(np.rint(rgb * 255.0), 0, 255).astype(np.uint8)
+    return to_uint8(rgb)
 
 
 def chroma_affine(source_ab, target_ab):

@@ -23,6 +23,7 @@ import cv2
 import numpy as np
 from scipy.spatial import Delaunay
 
+from .._images import levels_to_uint8
 from .._validate import check_int
 from ..errors import InputError
 
@@ -243,7 +244,7 @@ def render(mesh, t, texture_a, texture_b, weight_b, background):
     v = mesh.at(t)
     tri = mesh.triangles
     out = np.empty((h, w, 3), np.uint8)
-    out[:] = np.asarray(background, np.float64).round().astype(np.uint8)
+    out[:] = levels_to_uint8(np.asarray(background, np.float64))
     if len(tri) == 0:
         return out
     lo = np.clip(np.floor(v.min(0)).astype(int) - 1, 0, [w - 1, h - 1])
@@ -266,7 +267,7 @@ def render(mesh, t, texture_a, texture_b, weight_b, background):
         my = (m[:, 1, 0] * xs + m[:, 1, 1] * ys + m[:, 1, 2]).astype(np.float32)
         warped = _remap_points(tex, mx, my)
         acc += share * warped.astype(np.float32)
-    out[ys.astype(int), xs.astype(int)] = np.clip(np.rint(acc), 0, 255).astype(np.uint8)
+    out[ys.astype(int), xs.astype(int)] = levels_to_uint8(acc)
     return out
 
 
@@ -289,9 +290,7 @@ def texture_anchors(textures, n):
 
 
 def _blend(a, b, w):
-    return np.clip(
-        np.rint((1 - w) * a.astype(np.float32) + w * b.astype(np.float32)), 0, 255
-    ).astype(np.uint8)
+    return levels_to_uint8((1 - w) * a.astype(np.float32) + w * b.astype(np.float32))
 
 
 def _segment_textures(images, meshes, backgrounds, lo, hi):

@@ -6,7 +6,7 @@ together with the ground truth (correspondences between views, hidden shape
 parameters) that tests and benchmarks measure against.
 """
 
-from ._deform import DeformedPair, deformed_pair
+from ._deform import DeformedPair, deformed_pair, endpoint_error
 from ._download import DatasetSpec, download, extract, fetch_dataset
 from ._silhouettes import SILHOUETTE_FAMILIES, SyntheticSilhouettes, synthetic_silhouettes
 from ._sketches import SKETCH_KINDS, SyntheticSketches, synthetic_sketches
@@ -20,6 +20,7 @@ __all__ = [
     "synthetic_silhouettes",
     "DeformedPair",
     "deformed_pair",
+    "endpoint_error",
     "DatasetSpec",
     "download",
     "extract",

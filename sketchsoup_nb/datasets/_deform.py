@@ -12,7 +12,69 @@ import cv2
 import numpy as np
 
 from .._fields import invert, sample
+from .._images import UINT8_MAX, to_uint8
 from .._validate import check_int, check_number
+from ..errors import InputError
+from ..io import INK_THRESHOLD
+
+#: Grey level (0..255) of the added hatching strokes.
+HATCH_LEVEL = 110
+#: Half the side of the hatched patch, as a fraction of the drawing's box.
+HATCH_PATCH = 0.12
+# Pixel amounts below are for a 512-pixel image and scale with its size.
+_REF_SIZE = 512.0
+#: Spacing of the hatching strokes and radius of an erased disc, in pixels at
+#: 512 px (never below 3 px).
+HATCH_SPACING, ERASE_RADIUS = 9.0, 8
+
+
+def endpoint_error(field, points, targets):
+    """Median end-point error of a displacement field at known correspondences.
+
+    Each point ``p`` is moved by the field at its nearest pixel, and compared
+    with its true partner: ``median |p + field[round(p)] - target|``.
+
+    Parameters
+    ----------
+    field : (H, W, 2) array
+        Forward displacement (x, y) of every pixel, as
+        :meth:`SketchSpace.warp_field` returns it.
+    points, targets : (K, 2) arrays
+        Pixel positions (x, y) and where they truly land.
+
+    Returns
+    -------
+    float
+        In pixels.
+
+    Raises
+    ------
+    InputError
+        No points, or shapes that do not fit.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> field = np.zeros((8, 8, 2), np.float32); field[..., 0] = 1.0
+    >>> endpoint_error(field, [[2.0, 3.0], [4.0, 4.0]], [[3.0, 3.0], [5.0, 6.0]])
+    1.0
+    """
+    field = np.asarray(field)
+    points = np.asarray(points, np.float64)
+    targets = np.asarray(targets, np.float64)
+    if field.ndim != 3 or field.shape[2] != 2:
+        raise InputError(f"field must be an (H, W, 2) displacement field, got {field.shape}")
+    if points.ndim != 2 or points.shape[1] != 2 or points.shape != targets.shape:
+        raise InputError(
+            f"points and targets must be two (K, 2) arrays, got {points.shape} and {targets.shape}"
+        )
+    if len(points) == 0:
+        raise InputError("endpoint_error needs at least one point")
+    h, w = field.shape[:2]
+    xi = np.clip(np.rint(points[:, 0]).astype(int), 0, w - 1)
+    yi = np.clip(np.rint(points[:, 1]).astype(int), 0, h - 1)
+    moved = points + field[yi, xi]
+    return float(np.median(np.hypot(*(moved - targets).T)))
 
 
 @dataclass
@@ -29,6 +91,24 @@ class DeformedPair:
     truth: np.ndarray
     amplitude: float
 
+    def registration_error(self, field):
+        """Median end-point error of ``field`` at the ink pixels of the original.
+
+        Parameters
+        ----------
+        field : (H, W, 2) array
+            A forward displacement of the original onto the deformed copy,
+            e.g. ``ss.register([pair.original, pair.deformed]).warp_field(0, 1)``.
+
+        Returns
+        -------
+        float
+            In pixels (see :func:`endpoint_error`); 0 for the true field.
+        """
+        ys, xs = np.nonzero(self.original < INK_THRESHOLD)
+        points = np.stack([xs, ys], 1).astype(np.float64)
+        return endpoint_error(field, points, points + self.truth[ys, xs])
+
 
 def _smooth_field(shape, amplitude_px, rng, *, knots=4):
     """A smooth random displacement field with max magnitude ``amplitude_px``."""
@@ -42,33 +122,33 @@ def _smooth_field(shape, amplitude_px, rng, *, knots=4):
 
 def _hatch(image, rng, scale):
     """Draw a patch of parallel hatching strokes inside the drawing's box."""
-    out = (image * 255).astype(np.uint8)
-    ys, xs = np.nonzero(image < 0.5)
+    out = to_uint8(image)
+    ys, xs = np.nonzero(image < INK_THRESHOLD)
     if len(xs) == 0:
         return image
     x0, x1, y0, y1 = xs.min(), xs.max(), ys.min(), ys.max()
     cx = rng.uniform(x0 + 0.2 * (x1 - x0), x1 - 0.2 * (x1 - x0))
     cy = rng.uniform(y0 + 0.3 * (y1 - y0), y1 - 0.2 * (y1 - y0))
-    size = 0.12 * max(x1 - x0, y1 - y0)
+    size = HATCH_PATCH * max(x1 - x0, y1 - y0)
     angle = rng.uniform(0.6, 1.0)
-    gap = max(3.0, 9.0 * scale)
+    gap = max(3.0, HATCH_SPACING * scale)
     for t in np.arange(-size, size, gap):
         dx, dy = np.cos(angle), np.sin(angle)
         px, py = cx + t * -dy, cy + t * dx
         half = size * np.sqrt(max(0.0, 1 - (t / size) ** 2))
         p0 = (int(px - half * dx), int(py - half * dy))
         p1 = (int(px + half * dx), int(py + half * dy))
-        cv2.line(out, p0, p1, 110, 1, cv2.LINE_AA)
-    return out.astype(np.float32) / 255.0
+        cv2.line(out, p0, p1, HATCH_LEVEL, 1, cv2.LINE_AA)
+    return out.astype(np.float32) / np.float32(UINT8_MAX)
 
 
 def _erase(image, rng, fraction, scale):
     """Whiten a few discs over strokes: strokes drawn in one sketch only."""
     out = image.copy()
-    ys, xs = np.nonzero(image < 0.5)
+    ys, xs = np.nonzero(image < INK_THRESHOLD)
     if len(xs) == 0 or fraction <= 0:
         return out
-    radius = max(3, int(8 * scale))
+    radius = max(3, int(ERASE_RADIUS * scale))
     n = max(1, int(fraction * len(xs) / (radius * 2.5)))
     pick = rng.choice(len(xs), size=min(n, len(xs)), replace=False)
     for k in pick:
@@ -102,7 +182,7 @@ def deformed_pair(image, amplitude=0.06, *, seed=0, erase=0.05, hatching=True):
     h, w = image.shape
     backward = _smooth_field((h, w), amplitude * max(h, w), rng)
     deformed = sample(image, backward)
-    scale = max(h, w) / 512.0
+    scale = max(h, w) / _REF_SIZE
     deformed = _erase(deformed, rng, erase, scale)
     if hatching:
         deformed = _hatch(deformed, rng, scale)

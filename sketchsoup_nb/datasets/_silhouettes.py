@@ -96,6 +96,85 @@ class SyntheticSilhouettes:
             f"image_shape={shape}, param_names={self.param_names}, seed={self.seed})"
         )
 
+    def _param_index(self, param):
+        """The column of ``params`` named by ``param`` (an index or a name)."""
+        if isinstance(param, str):
+            check_choice(param, "param", self.param_names)
+            return self.param_names.index(param)
+        return check_int(param, "param", low=0, high=len(self.param_names) - 1)
+
+    def values(self, param=0):
+        """The hidden parameter ``param`` of every image, by id.
+
+        Parameters
+        ----------
+        param : int or str
+            A column of :attr:`params`, by index or by name.
+
+        Returns
+        -------
+        dict
+            ``{name: float}`` in the order of :attr:`names`.
+        """
+        column = self._param_index(param)
+        return {n: float(v) for n, v in zip(self.names, self.params[:, column], strict=True)}
+
+    def extremes(self, param=0):
+        """The ids of the images with the lowest and the highest value of ``param``.
+
+        Ties go to the image that comes first in :attr:`names`.
+
+        Examples
+        --------
+        >>> coll = synthetic_silhouettes(5, "leaf", size=48, dims=1)
+        >>> lo, hi = coll.extremes()
+        >>> coll.values()[lo], coll.values()[hi]
+        (0.0, 1.0)
+        """
+        values = self.params[:, self._param_index(param)]
+        return self.names[int(np.argmin(values))], self.names[int(np.argmax(values))]
+
+    def kendall_tau(self, ids, param=0):
+        """How well a sequence of images is ordered by the hidden parameter ``param``.
+
+        Kendall's rank correlation between the position of each image in
+        ``ids`` and its value of ``param``: 1 when the sequence sorts the
+        images by it, -1 when it sorts them backwards, near 0 for no order.
+
+        Parameters
+        ----------
+        ids : sequence of str
+            Image ids (:attr:`names`), e.g. ``coll.smooth_path(*data.extremes())``.
+        param : int or str
+            A column of :attr:`params`, by index or by name.
+
+        Returns
+        -------
+        float
+
+        Raises
+        ------
+        InputError
+            An id that is not an image of this collection, or fewer than two ids.
+
+        Examples
+        --------
+        >>> coll = synthetic_silhouettes(6, "leaf", size=48, dims=1)
+        >>> by_value = sorted(coll.names, key=coll.values().get)
+        >>> round(coll.kendall_tau(by_value), 9), round(coll.kendall_tau(by_value[::-1]), 9)
+        (1.0, -1.0)
+        """
+        from scipy.stats import kendalltau
+
+        values = self.values(param)
+        ids = list(ids)
+        for i in ids:
+            if i not in values:
+                raise InputError(f"ids holds {i!r}, which is not an image of this collection")
+        if len(ids) < 2:
+            raise InputError(f"kendall_tau needs at least two ids, got {len(ids)}")
+        return float(kendalltau(np.arange(len(ids)), [values[i] for i in ids]).statistic)
+
     def save(self, folder):
         """Write the images as PNG files and the ground truth as ``params.csv``.
 

@@ -21,8 +21,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .._images import to_uint8
 from .._validate import check_choice, check_int, check_number
 from ..errors import InputError
+from ._deform import endpoint_error
 
 __all__ = ["SKETCH_KINDS", "SyntheticSketches", "synthetic_sketches"]
 
@@ -190,6 +192,22 @@ def _mug(p):
 
 
 def _car(p):
+    """The car mesh: lower body, cabin, wheels, and the lines a designer draws on it.
+
+    Parameters
+    ----------
+    p : dict
+        ``length``, ``width``, ``body_height`` (the belt line),
+        ``cabin_height`` and ``wheel_radius`` in model units (the defaults
+        and ranges of ``_KINDS["car"]``); every other proportion below is a
+        fraction of these.
+
+    Returns
+    -------
+    _Mesh
+        Faces of the closed body, cabin and wheels; polylines of the window,
+        lamp, grille, arch, rim, door and shoulder markings.
+    """
     length, width = p["length"], p["width"]
     belt, wheel = p["body_height"], p["wheel_radius"]
     clearance = 0.42 * wheel
@@ -1022,6 +1040,71 @@ class SyntheticSketches:
             if i != j
         }
 
+    def registration_error(self, space=None):
+        """Median end-point error of a registration at the ground-truth correspondences.
+
+        For every ordered pair of views (i, j) that shares ground-truth points
+        (:meth:`correspondences`), each point x_i is moved by the warp W_ij
+        and compared with its partner x_j (:func:`endpoint_error`); the
+        result is the median over the pairs of the per-pair median. This is
+        what the demo reports and what ``benchmarks/registration.py`` tables.
+
+        Parameters
+        ----------
+        space : SketchSpace, callable or None
+            A registration of :attr:`images` (anything with
+            ``warp_field(i, j)``), a callable ``field(i, j)`` returning the
+            (H, W, 2) forward displacement of view i onto view j (a baseline
+            method), or None for no registration at all (W_ij = 0).
+
+        Returns
+        -------
+        float
+            In pixels.
+
+        Raises
+        ------
+        InputError
+            ``space`` holds another number of sketches or another canvas
+            size, or no pair of views shares a ground-truth point.
+
+        Examples
+        --------
+        >>> data = synthetic_sketches("mug", views=2, size=96)
+        >>> data.registration_error() > 1.0  # views differ: unregistered, points move
+        True
+        """
+        n = len(self.images)
+        shape = self.images[0].shape
+        if space is None:
+
+            def field(i, j):
+                return np.zeros(shape + (2,), np.float32)
+
+        elif hasattr(space, "warp_field"):
+            if space.n != n or tuple(space.shape) != tuple(shape):
+                raise InputError(
+                    f"space registers {space.n} sketches of {space.shape[1]}x{space.shape[0]} px; "
+                    f"these are {n} views of {shape[1]}x{shape[0]} px: register data.images"
+                )
+            field = space.warp_field
+        elif callable(space):
+            field = space
+        else:
+            raise InputError(
+                "space must be a SketchSpace, a callable field(i, j) or None; "
+                f"got {type(space).__name__}"
+            )
+        errors = []
+        for i in range(n):
+            for j in range(n):
+                c = self.correspondences(i, j) if i != j else ()
+                if len(c):
+                    errors.append(endpoint_error(field(i, j), c[:, :2], c[:, 2:]))
+        if not errors:
+            raise InputError("no pair of views shares a ground-truth point: nothing to measure")
+        return float(np.median(errors))
+
     def save(self, folder):
         """Write the views as 8-bit grey PNGs and the ground truth as .npz.
 
@@ -1042,7 +1125,7 @@ class SyntheticSketches:
         paths = []
         for n, image in enumerate(self.images):
             path = folder / f"view_{n:02d}.png"
-            grey = np.rint(np.clip(image, 0.0, 1.0) * 255.0).astype(np.uint8)
+            grey = to_uint8(image)
             # imencode + write_bytes rather than imwrite: same PNG bytes, and
             # non-ASCII paths work on every platform.
             ok, buf = cv2.imencode(".png", grey)

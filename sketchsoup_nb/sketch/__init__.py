@@ -7,12 +7,14 @@ Ideation using Design Sketches*, Computer Graphics Forum 2017.
 from ._embed import DesignSpace, design_distances
 from ._match import chi2_cost, match_points, patch_descriptors, shape_contexts
 from ._pictures import (
+    correspondence_picture,
     embedding_picture,
     k_strip,
     match_picture,
     mesh_picture,
     overlay_picture,
     warped_sketch,
+    warps_picture,
 )
 from ._preprocess import Preprocessed, centerlines, preprocess, remove_hatching, sample_points
 from ._register import register
@@ -41,6 +43,8 @@ __all__ = [
     "mesh_picture",
     "overlay_picture",
     "warped_sketch",
+    "warps_picture",
+    "correspondence_picture",
     "embedding_picture",
     "k_strip",
 ]

@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 from scipy.special import expit
 
+from .._images import UINT8_MAX
 from .._validate import check_choice, check_int, check_number
 
 #: Both branches of the blending function pass through (2/3, 2/3).
@@ -236,8 +237,10 @@ class Renderer:
     def render_u8(self, weights, *, k=2.0, mode="blend", source=None, contrast=True):
         """:meth:`render` as uint8 (0 = black ink, 255 = paper), for encoding."""
         ink, scale = self._render(weights, k, mode, source, contrast)
-        # 255 - 255 * scale * ink, rounded and saturated to 0..255 in one pass.
-        return cv2.addWeighted(ink, -255.0 * scale, ink, 0.0, 255.0, dtype=cv2.CV_8U)
+        # 255 - 255 * scale * ink in one pass, rounded half to even and saturated
+        # (OpenCV's saturate_cast): the rule of _images.to_uint8, fused for speed.
+        top = float(UINT8_MAX)
+        return cv2.addWeighted(ink, -top * scale, ink, 0.0, top, dtype=cv2.CV_8U)
 
     def _render(self, weights, k, mode, source, contrast):
         """The frame as (ink, contrast scale); ink is 1 - intensity."""

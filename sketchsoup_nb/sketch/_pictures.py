@@ -7,11 +7,20 @@ import cv2
 import numpy as np
 
 from .._fields import forward_warp
+from .._images import UINT8_MAX, levels_to_uint8, to_uint8
 from ._embed import line_direction as _line_direction
 
 #: Score colours: red for unconfirmed matches, through yellow, to green for
 #: matches confirmed by every other sketch.
 _LOW, _MID, _HIGH = np.array([220, 40, 40]), np.array([230, 190, 30]), np.array([30, 160, 60])
+#: match_picture: how strongly the two sketches' ink tints the paper, and the
+#: colours (RGB) of sketch i (the source) and sketch j (the target).
+MATCH_INK, MATCH_SOURCE, MATCH_TARGET = 0.45, (240, 140, 40), (60, 60, 60)
+#: overlay_picture: colour (RGB) of the warped sketch, and how far the sketch
+#: under it is faded towards paper.
+OVERLAY_WARPED, OVERLAY_FADE = (20, 90, 220), 0.55
+#: mesh_picture: how far the sketch under its mesh is faded towards paper.
+MESH_FADE = 0.3
 
 
 def score_colour(score, n):
@@ -22,10 +31,9 @@ def score_colour(score, n):
 
 
 def _grey_rgb(img, fade=0.0):
-    g = (np.clip(img, 0, 1) * 255).astype(np.uint8)
-    if fade:
-        g = (255 - (255 - g.astype(np.float32)) * (1 - fade)).astype(np.uint8)
-    return cv2.cvtColor(g, cv2.COLOR_GRAY2RGB)
+    """A grey sketch as RGB uint8, its ink lightened towards paper by ``fade``."""
+    ink = 1.0 - np.clip(img, 0.0, 1.0)
+    return cv2.cvtColor(to_uint8(1.0 - ink * (1.0 - fade)), cv2.COLOR_GRAY2RGB)
 
 
 def match_picture(space, i, j, *, scale=2, max_lines=600):
@@ -38,10 +46,10 @@ def match_picture(space, i, j, *, scale=2, max_lines=600):
         p, q, score = p[keep], q[keep], score[keep]
     a = np.clip(1.0 - space.images[i], 0, 1)[..., None]
     b = np.clip(1.0 - space.images[j], 0, 1)[..., None]
-    base = np.full(a.shape[:2] + (3,), 255.0, np.float32)
-    base = base * (1 - 0.45 * b) + 0.45 * b * np.array([60, 60, 60], np.float32)
-    base = base * (1 - 0.45 * a) + 0.45 * a * np.array([240, 140, 40], np.float32)
-    canvas = cv2.resize(base.astype(np.uint8), None, fx=scale, fy=scale)
+    base = np.full(a.shape[:2] + (3,), float(UINT8_MAX), np.float32)
+    base = base * (1 - MATCH_INK * b) + MATCH_INK * b * np.array(MATCH_TARGET, np.float32)
+    base = base * (1 - MATCH_INK * a) + MATCH_INK * a * np.array(MATCH_SOURCE, np.float32)
+    canvas = cv2.resize(levels_to_uint8(base), None, fx=scale, fy=scale)
     for (x0, y0), (x1, y1), s in zip(p, q, score, strict=True):
         c = score_colour(int(s), space.n)
         a0 = (int(x0 * scale), int(y0 * scale))
@@ -59,11 +67,10 @@ def warped_sketch(space, i, j):
 def overlay_picture(space, i, j):
     """Sketch j in grey under sketch i warped onto it in blue: aligned strokes coincide."""
     warped = warped_sketch(space, i, j)
-    base = _grey_rgb(space.images[j], 0.55)
+    base = _grey_rgb(space.images[j], OVERLAY_FADE)
     ink = np.clip(1.0 - warped, 0, 1)[..., None]
-    blue = np.array([20, 90, 220], np.float32)
-    out = base.astype(np.float32) * (1 - ink) + blue * ink
-    return out.astype(np.uint8)
+    blue = np.array(OVERLAY_WARPED, np.float32)
+    return levels_to_uint8(base.astype(np.float32) * (1 - ink) + blue * ink)
 
 
 def mesh_picture(space, i, j=None, *, scale=2):
@@ -71,7 +78,7 @@ def mesh_picture(space, i, j=None, *, scale=2):
     mesh = space.meshes[i]
     verts = mesh.vertices if j is None else space.warped_vertices(i, j)
     img = space.images[i] if j is None else warped_sketch(space, i, j)
-    canvas = cv2.resize(_grey_rgb(img, 0.3), None, fx=scale, fy=scale)
+    canvas = cv2.resize(_grey_rgb(img, MESH_FADE), None, fx=scale, fy=scale)
     pts = np.rint(verts[mesh.triangles] * scale).astype(np.int32)
     cv2.polylines(canvas, list(pts), True, (120, 150, 230), 1, cv2.LINE_AA)
     s = verts[: mesh.n_samples] * scale
@@ -93,7 +100,7 @@ def embedding_picture(space, *, size=720, thumb=None, marker=None):
     span = max(float((hi - lo).max()), 1e-9)
     scale = (size - 2 * thumb) / span
     offset = thumb - lo * scale + ((size - 2 * thumb) - (hi - lo) * scale) / 2
-    canvas = np.full((size, size, 3), 255, np.uint8)
+    canvas = np.full((size, size, 3), UINT8_MAX, np.uint8)
     xy = pts * scale + offset
     design = space.design
     for tri in design.triangles:
@@ -112,7 +119,7 @@ def embedding_picture(space, *, size=720, thumb=None, marker=None):
             )
     for i, (x, y) in enumerate(xy):
         t = cv2.resize(space.images[i], (thumb, thumb), interpolation=cv2.INTER_AREA)
-        t = cv2.cvtColor((np.clip(t, 0, 1) * 255).astype(np.uint8), cv2.COLOR_GRAY2RGB)
+        t = cv2.cvtColor(to_uint8(t), cv2.COLOR_GRAY2RGB)
         x0, y0 = int(round(x - thumb / 2)), int(round(y - thumb / 2))
         x0, y0 = min(max(x0, 0), size - thumb), min(max(y0, 0), size - thumb)
         region = canvas[y0 : y0 + thumb, x0 : x0 + thumb]
@@ -141,7 +148,7 @@ def k_strip(space, weights, ks=(0.0, 2.0, 5.0)):
     parts = []
     for f in frames:
         parts += [f, gap]
-    img = (np.concatenate(parts[:-1], 1) * 255).astype(np.uint8)
+    img = to_uint8(np.concatenate(parts[:-1], 1))
     img = cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
     w = frames[0].shape[1] + 6
     for n, k in enumerate(ks):
@@ -156,3 +163,63 @@ def k_strip(space, weights, ks=(0.0, 2.0, 5.0)):
             cv2.LINE_AA,
         )
     return img
+
+
+def warps_picture(space):
+    """Every sketch warped onto every other: row i holds :func:`overlay_picture` (i, j), j != i."""
+    n = space.n
+    rows = [
+        np.concatenate([overlay_picture(space, i, j) for j in range(n) if j != i], 1)
+        for i in range(n)
+    ]
+    return np.concatenate(rows, 0)
+
+
+#: correspondence_picture: white pixels between the two sketches, and the
+#: saturation and value (OpenCV 8-bit HSV) of the point colours, whose hue
+#: runs once round the colour wheel (0 to 180 in OpenCV's units) over the points.
+PAIR_GAP, PAIR_SATURATION, PAIR_VALUE, HUE_TURN = 8, 220, 230, 180
+#: Point radius: one pixel per this many pixels of image height, at least 2.
+PAIR_RADIUS_PER_PX, PAIR_MIN_RADIUS = 120, 2
+
+
+def correspondence_picture(image_i, image_j, points, *, max_points=60):
+    """Two sketches side by side, corresponding points in matching colours.
+
+    Parameters
+    ----------
+    image_i, image_j : float (H, W) in [0, 1]
+        Two grey sketches of one size.
+    points : (K, 4) array
+        Rows ``x_i, y_i, x_j, y_j`` in pixels, e.g. ground-truth
+        correspondences (:meth:`SyntheticSketches.correspondences`) or the
+        picker's.
+    max_points : int
+        Draw at most this many, evenly spread over the rows.
+
+    Returns
+    -------
+    uint8 (H, 2 W + 8, 3)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> a = np.ones((32, 32), np.float32)
+    >>> correspondence_picture(a, a, [[4, 4, 20, 6]]).shape
+    (32, 72, 3)
+    """
+    pts = np.asarray(points, np.float64).reshape(-1, 4)
+    if len(pts) > max_points:
+        pts = pts[np.linspace(0, len(pts) - 1, max_points).astype(int)]
+    a, b = to_uint8(image_i), to_uint8(image_j)
+    gap = np.full((a.shape[0], PAIR_GAP), UINT8_MAX, np.uint8)
+    canvas = cv2.cvtColor(np.concatenate([a, gap, b], axis=1), cv2.COLOR_GRAY2RGB)
+    off = a.shape[1] + PAIR_GAP
+    r = max(PAIR_MIN_RADIUS, a.shape[0] // PAIR_RADIUS_PER_PX)
+    for k, (xi, yi, xj, yj) in enumerate(pts):
+        hue = int(HUE_TURN * k / max(1, len(pts)))
+        hsv = np.uint8([[[hue, PAIR_SATURATION, PAIR_VALUE]]])
+        colour = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)[0, 0].tolist()
+        cv2.circle(canvas, (int(round(xi)), int(round(yi))), r, colour, -1, cv2.LINE_AA)
+        cv2.circle(canvas, (int(round(xj)) + off, int(round(yj))), r, colour, -1, cv2.LINE_AA)
+    return canvas

@@ -2,39 +2,34 @@
 
 import html
 
-import cv2
 import ipywidgets as widgets
-import numpy as np
 import traitlets
 
+from .._images import to_uint8
 from .._validate import check_int
-from ..errors import InputError, SketchSoupError
+from ..errors import InputError
 from ._morph_player import MorphPlayer
-from ._utils import WidgetBar, event_to_display, show_png, thumbnail, to_png
+from ._utils import (
+    WidgetBar,
+    event_to_display,
+    grid_cell_at,
+    grid_picture,
+    grid_size,
+    report_errors,
+    show_png,
+    strip_picture,
+    thumbnail,
+    to_png,
+)
 
-__all__ = ["CollectionBrowser", "grid_cell_at"]
+__all__ = ["CollectionBrowser"]
 
 #: Outline colours of the roles (RGB).
 ROLE_COLOURS = {"source": (60, 180, 75), "target": (230, 25, 75), "anchor": (0, 130, 200)}
-_IN_SEQUENCE = (245, 130, 48)
-GAP = 6
-LABEL = 14
-
-
-def grid_cell_at(px, py, *, columns, rows, cell, gap=GAP, label=LABEL):
-    """The (column, row) of the grid cell under display pixel (px, py), or None.
-
-    Cell (c, r) covers ``[gap + c * (cell + gap), gap + c * (cell + gap) + cell)``
-    horizontally and the same with ``cell + label`` vertically; clicks in the
-    gaps between cells select nothing.
-    """
-    pitch_x, pitch_y = cell + gap, cell + label + gap
-    c, dx = divmod(float(px) - gap, pitch_x)
-    r, dy = divmod(float(py) - gap, pitch_y)
-    c, r = int(c), int(r)
-    if not (0 <= c < columns and 0 <= r < rows) or dx >= cell or dy >= cell + label:
-        return None
-    return c, r
+#: Outline colour of the other images of the sequence found (RGB).
+IN_SEQUENCE_COLOUR = (245, 130, 48)
+#: Side of a thumbnail in the strip of the sequence found, and thumbnails per row.
+STRIP_THUMB, STRIP_PER_ROW = 64, 16
 
 
 class CollectionBrowser(widgets.VBox):
@@ -74,6 +69,16 @@ class CollectionBrowser(widgets.VBox):
     page = traitlets.Int(0)
 
     def __init__(self, coll, *, columns=8, rows=4, cell=96, k=10, length=30):
+        """Lay out the grid, the role and page controls, the buttons and the strip.
+
+        Parameters are those of the class; ``length`` is the initial length
+        of an exploration. Nothing is computed until a button is pressed.
+
+        Raises
+        ------
+        InputError
+            ``coll`` is not a Collection, or a size is out of range.
+        """
         if not hasattr(coll, "smooth_path") or not hasattr(coll, "ids"):
             raise InputError(
                 f"coll must be a Collection (ss.Collection.from_folder), got {type(coll).__name__}"
@@ -94,8 +99,7 @@ class CollectionBrowser(widgets.VBox):
 
         per_page = self.columns * self.rows
         self.pages = max(1, -(-len(coll.ids) // per_page))
-        w = GAP + self.columns * (self.cell + GAP)
-        h = GAP + self.rows * (self.cell + LABEL + GAP)
+        w, h = grid_size(columns=self.columns, rows=self.rows, cell=self.cell)
         self.grid_size = (w, h)
         self._grid = widgets.Image(
             format="png",
@@ -175,11 +179,10 @@ class CollectionBrowser(widgets.VBox):
 
     def _report(self, fn, *args):
         """Run a handler for the front end; show what went wrong in the status line."""
-        try:
-            fn(*args)
-        except SketchSoupError as exc:
-            self._bar.layout.visibility = "hidden"
-            self._status.value = f"<span style='color:#b00'>{html.escape(str(exc))}</span>"
+        report_errors(self._status, fn, *args, on_error=self._hide_bar)
+
+    def _hide_bar(self):
+        self._bar.layout.visibility = "hidden"
 
     @traitlets.validate("role")
     def _valid_role(self, proposal):
@@ -265,12 +268,8 @@ class CollectionBrowser(widgets.VBox):
         self._status.value = (
             f"{what}: {len(self.ids)} images, energy {self.coll.energy(self.ids):.4g}"
         )
-        thumbs = [self._thumb(i, 64) for i in self.ids]
-        per_row = 16
-        if len(thumbs) > per_row:  # full rows: pad the last one with white cells
-            thumbs += [np.full_like(thumbs[0], 255)] * (-len(thumbs) % per_row)
-        rows = [thumbs[s : s + per_row] for s in range(0, len(thumbs), per_row)]
-        show_png(self._strip, np.concatenate([np.concatenate(r, 1) for r in rows], 0))
+        thumbs = [self._thumb(i, STRIP_THUMB) for i in self.ids]
+        show_png(self._strip, strip_picture(thumbs, per_row=STRIP_PER_ROW))
         self._strip.layout.display = "block"
         self._changed()
         return self.ids
@@ -317,49 +316,33 @@ class CollectionBrowser(widgets.VBox):
         key = (image_id, side)
         if key not in self._thumbs:
             (image,) = self.coll.images([image_id], mode="rgb")
-            if image.dtype != np.uint8:
-                image = (np.clip(image, 0, 1) * 255 + 0.5).astype(np.uint8)
-            self._thumbs[key] = thumbnail(image, side)
+            self._thumbs[key] = thumbnail(to_uint8(image), side)
         return self._thumbs[key]
+
+    def _outline(self, image_id, in_sequence):
+        """The outline colour of an image: its role's, or the sequence's, or None."""
+        if image_id == self.source:
+            return ROLE_COLOURS["source"]
+        if image_id == self.target:
+            return ROLE_COLOURS["target"]
+        if image_id in self.anchors:
+            return ROLE_COLOURS["anchor"]
+        return IN_SEQUENCE_COLOUR if image_id in in_sequence else None
 
     def grid_picture(self):
         """The page of thumbnails shown: (H, W, 3) uint8, roles outlined, ids under each."""
-        w, h = self.grid_size
-        pic = np.full((h, w, 3), 255, np.uint8)
         per_page = self.columns * self.rows
         first = self.page * per_page
-        in_seq = set(self.ids)
-        for k, image_id in enumerate(self.coll.ids[first : first + per_page]):
-            r, c = divmod(k, self.columns)
-            x, y = GAP + c * (self.cell + GAP), GAP + r * (self.cell + LABEL + GAP)
-            pic[y : y + self.cell, x : x + self.cell] = self._thumb(image_id, self.cell)
-            colour = None
-            if image_id == self.source:
-                colour = ROLE_COLOURS["source"]
-            elif image_id == self.target:
-                colour = ROLE_COLOURS["target"]
-            elif image_id in self.anchors:
-                colour = ROLE_COLOURS["anchor"]
-            elif image_id in in_seq:
-                colour = _IN_SEQUENCE
-            if colour is not None:
-                cv2.rectangle(
-                    pic, (x - 3, y - 3), (x + self.cell + 2, y + self.cell + 2), colour, 3
-                )
-            text = str(image_id)
-            if len(text) > self.cell // 7:
-                text = text[: self.cell // 7 - 1] + "~"
-            cv2.putText(
-                pic,
-                text,
-                (x, y + self.cell + LABEL - 3),
-                cv2.FONT_HERSHEY_SIMPLEX,
-                0.35,
-                (40, 40, 40),
-                1,
-                cv2.LINE_AA,
-            )
-        return pic
+        ids = self.coll.ids[first : first + per_page]
+        in_sequence = set(self.ids)
+        return grid_picture(
+            [self._thumb(i, self.cell) for i in ids],
+            ids,
+            columns=self.columns,
+            rows=self.rows,
+            cell=self.cell,
+            outlines=[self._outline(i, in_sequence) for i in ids],
+        )
 
     def _redraw(self):
         self._grid.value = to_png(self.grid_picture())

@@ -1,5 +1,6 @@
 """EmbeddingExplorer: move through the design space and see the sketch there (section 4)."""
 
+import html
 import tempfile
 import threading
 from pathlib import Path
@@ -12,7 +13,7 @@ from .. import io
 from .._validate import check_int, check_number
 from ..errors import InputError
 from ..sketch import embedding_picture
-from ._utils import event_to_display, picture_to_embedding, to_png
+from ._utils import error_html, event_to_display, picture_to_embedding, report_errors, to_png
 
 __all__ = ["EmbeddingExplorer"]
 
@@ -82,6 +83,15 @@ class EmbeddingExplorer(widgets.VBox):
     interface = traitlets.Unicode("pointer")
 
     def __init__(self, space, *, k=2.0, size=480, background=True):
+        """Lay out the pictures and controls, wire them, and show the space's centre.
+
+        Parameters are those of the class.
+
+        Raises
+        ------
+        InputError
+            ``size`` or ``k`` is out of range.
+        """
         self.space = space
         self.size = check_int(size, "size", low=128, high=2048)
         self.background = bool(background)
@@ -211,7 +221,7 @@ class EmbeddingExplorer(widgets.VBox):
                 self._render(*job)
             except Exception as exc:  # shown to the user; the thread must keep draining
                 self.error = exc
-                self._status.value = f"<span style='color:#b00'>{exc}</span>"
+                self._status.value = error_html(exc)
 
     def _render(self, xy, weights):
         if weights is None:
@@ -283,10 +293,8 @@ class EmbeddingExplorer(widgets.VBox):
     # -- controls --------------------------------------------------------------------------
 
     def _report(self, fn, *args):
-        try:
-            fn(*args)
-        except InputError as exc:
-            self._status.value = f"<span style='color:#b00'>{exc}</span>"
+        """Run a handler for the front end; show what went wrong in the status line."""
+        report_errors(self._status, fn, *args)
 
     def _rerender(self):
         if self.interface == "sliders" and self.last_weights is not None:
@@ -385,7 +393,7 @@ class EmbeddingExplorer(widgets.VBox):
         source = None if self.source < 0 else self.source
         image = self.space.render(self.last_weights, k=self.k, mode=self.mode, source=source)
         io.save_image(path, image)
-        self._status.value = f"saved {path}"
+        self._status.value = f"saved {html.escape(str(path))}"
 
     def add_sketch(self, image, correspondences=None):
         """Register a new drawing into the space (:meth:`SketchSpace.add_sketch`) and redraw.

@@ -12,7 +12,7 @@ import traitlets
 from .. import io
 from .._validate import check_number
 from ..errors import InputError
-from ._utils import png_data_url, to_png, to_uint8
+from ._utils import check_picture, png_data_url, report_errors, to_png
 
 __all__ = ["FlipBook"]
 
@@ -56,7 +56,7 @@ def _check_frames(frames):
         ) from None
     if not frames:
         raise InputError("frames is empty: a flip-book needs at least one frame")
-    frames = [to_uint8(f, f"frames[{k}]") for k, f in enumerate(frames)]
+    frames = [check_picture(f, f"frames[{k}]") for k, f in enumerate(frames)]
     shape = frames[0].shape
     for k, f in enumerate(frames):
         if f.shape != shape:
@@ -83,6 +83,8 @@ class FlipBook(widgets.VBox):
         Frames per second, 0.5 to 60.
     loop : bool
         Start again after the last frame.
+    path : str
+        The file name the export box starts with (``.gif``, ``.mp4`` or ``.html``).
 
     Examples
     --------
@@ -98,7 +100,7 @@ class FlipBook(widgets.VBox):
     fps = traitlets.Float(12.0)
     loop = traitlets.Bool(True)
 
-    def __init__(self, frames, fps=12, *, loop=True):
+    def __init__(self, frames, fps=12, *, loop=True, path="flipbook.gif"):
         self.frames, self.pngs = _check_frames(frames)
         shape = self.frames[0].shape
         fps = check_number(fps, "fps", low=0.5, high=60)
@@ -124,7 +126,7 @@ class FlipBook(widgets.VBox):
         self._fps = widgets.FloatSlider(value=fps, min=0.5, max=60, step=0.5, description="fps")
         self._loop = widgets.Checkbox(value=bool(loop), description="loop", indent=False)
         self._path = widgets.Text(
-            value="flipbook.gif", description="file:", layout=widgets.Layout(width="260px")
+            value=str(path), description="file:", layout=widgets.Layout(width="260px")
         )
         self._export = widgets.Button(
             description="export", icon="download", tooltip="Write a .gif or .mp4"
@@ -136,7 +138,7 @@ class FlipBook(widgets.VBox):
         widgets.link((self._fps, "value"), (self, "fps"))
         widgets.link((self._loop, "value"), (self, "loop"))
         widgets.link((self._loop, "value"), (self._play, "repeat"))
-        self._export.on_click(lambda _b: self._report_save())
+        self._export.on_click(lambda _b: report_errors(self._status, self.save, self._path.value))
         super().__init__(
             [
                 self._image,
@@ -187,12 +189,6 @@ class FlipBook(widgets.VBox):
     def playing(self):
         """Whether the browser is playing (``ipywidgets.Play.playing``)."""
         return self._play.playing
-
-    def _report_save(self):
-        try:
-            self.save(self._path.value)
-        except InputError as exc:
-            self._status.value = f"<span style='color:#b00'>{exc}</span>"
 
     def save(self, path):
         """Write the frames as ``.gif`` or ``.mp4`` at the current fps and loop setting.

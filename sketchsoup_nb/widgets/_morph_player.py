@@ -3,17 +3,20 @@
 import html
 
 import ipywidgets as widgets
-import numpy as np
 import traitlets
 
 from .._progress import Progress
 from .._validate import check_int
-from ..collection import _morph
+from ..collection import texture_anchors
 from ..errors import InputError
 from ._flipbook import FlipBook
-from ._utils import WidgetBar, show_png, thumbnail
+from ._utils import WidgetBar, show_png, strip_picture, thumbnail
 
 __all__ = ["MorphPlayer"]
+
+#: Side of a thumbnail in the strip of the sequence's images, and the width of
+#: the frame around each (coloured around the image nearest the frame shown).
+STRIP_THUMB, STRIP_BORDER = 72, 3
 
 
 def _texture_options(n):
@@ -67,7 +70,7 @@ class MorphPlayer(widgets.VBox):
         self.sequence = sequence
         self.renders = 0
         n = len(sequence)
-        _morph.texture_anchors(textures, n)  # raises InputError naming the bad value
+        texture_anchors(textures, n)  # raises InputError naming the bad value
         if not isinstance(textures, str):
             textures = {2: "ends", n: "all"}.get(int(textures), int(textures))
         self._busy = False
@@ -90,13 +93,12 @@ class MorphPlayer(widgets.VBox):
         self._status = widgets.HTML()
         self._strip = widgets.Image(format="png")
         self._strip.add_class("sketchsoup-morph-strip")
-        self._thumbs = [thumbnail(im, 72) for im in sequence.images]
+        self._thumbs = [thumbnail(im, STRIP_THUMB) for im in sequence.images]
         with self.hold_trait_notifications():
             self.steps = self._steps.value
             self.textures = textures
-        self.book = FlipBook(self._render_frames(), fps=fps)
+        self.book = FlipBook(self._render_frames(), fps=fps, path="morph.gif")
         self.book.add_class("sketchsoup-morph-player")
-        self.book._path.value = "morph.gif"
         self.book.observe(lambda _c: self._draw_strip(), names="frame")
         widgets.link((self._textures, "value"), (self, "textures"))
         widgets.link((self._steps, "value"), (self, "steps"))
@@ -122,7 +124,7 @@ class MorphPlayer(widgets.VBox):
 
     @traitlets.validate("textures")
     def _valid_textures(self, proposal):
-        _morph.texture_anchors(proposal["value"], len(self.sequence))
+        texture_anchors(proposal["value"], len(self.sequence))
         return proposal["value"]
 
     @traitlets.observe("steps", "textures")
@@ -165,15 +167,8 @@ class MorphPlayer(widgets.VBox):
         return min(len(self.sequence) - 1, int(round(self.book.frame / self.steps)))
 
     def _draw_strip(self):
-        k = self.image_index
-        cells = []
-        for i, t in enumerate(self._thumbs):
-            cell = np.full((t.shape[0] + 6, t.shape[1] + 6, 3), 255, np.uint8)
-            if i == k:
-                cell[:] = (230, 25, 75)
-            cell[3:-3, 3:-3] = t
-            cells.append(cell)
-        show_png(self._strip, np.concatenate(cells, axis=1))
+        picture = strip_picture(self._thumbs, border=STRIP_BORDER, selected=self.image_index)
+        show_png(self._strip, picture)
 
     def save(self, path):
         """Write the frames shown as ``.gif``, ``.mp4`` or ``.html``; see :meth:`FlipBook.save`."""

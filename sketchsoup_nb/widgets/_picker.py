@@ -14,6 +14,7 @@ from ._utils import (
     draw_marks,
     event_to_display,
     pair_colour,
+    report_errors,
     to_png,
 )
 
@@ -200,11 +201,8 @@ class CorrespondencePicker(widgets.VBox):
             self._events += [press, move]
 
     def _report(self, fn, *args):
-        """Run a handler for the front end; show a bad input in the status line."""
-        try:
-            fn(*args)
-        except InputError as exc:
-            self._status.value = f"<span style='color:#b00'>{exc}</span>"
+        """Run a handler for the front end; show what went wrong in the status line."""
+        report_errors(self._status, fn, *args)
 
     def handle_event(self, side, event):
         """Handle an ipyevents mouse event on the left (0) or right (1) image.

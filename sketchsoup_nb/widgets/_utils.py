@@ -1,4 +1,4 @@
-"""Pure helpers of the widgets: PNG encoding, coordinate mapping, point marks.
+"""Pure helpers of the widgets: PNG encoding, coordinate mapping, pictures, the status line.
 
 Nothing here imports ipywidgets, so every helper can be tested on its own.
 
@@ -20,17 +20,29 @@ the element sits at a fractional page offset.
 """
 
 import base64
+import html
 
 import cv2
 import numpy as np
 
+from .._images import UINT8_MAX, to_uint8
 from .._validate import check_int, check_number
-from ..errors import InputError
+from ..errors import InputError, SketchSoupError
 
 __all__ = [
+    "ERROR_COLOUR",
+    "GRID_GAP",
+    "GRID_LABEL",
     "PAIR_COLOURS",
     "WidgetBar",
+    "check_picture",
+    "error_html",
+    "grid_cell_at",
+    "grid_picture",
+    "grid_size",
+    "report_errors",
     "show_png",
+    "strip_picture",
     "thumbnail",
     "check_position",
     "display_to_image",
@@ -42,7 +54,6 @@ __all__ = [
     "picture_to_embedding",
     "png_data_url",
     "to_png",
-    "to_uint8",
 ]
 
 #: Ten well-separated RGB colours; the k-th correspondence of a pair takes
@@ -66,8 +77,11 @@ def pair_colour(index):
     return PAIR_COLOURS[int(index) % len(PAIR_COLOURS)]
 
 
-def to_uint8(image, name="image"):
-    """Return ``image`` as uint8 (H, W) or (H, W, 3).
+def check_picture(image, name="image"):
+    """Return ``image`` as uint8 (H, W) or (H, W, 3) after checking it.
+
+    Floats are converted by the package's one rule
+    (:func:`sketchsoup_nb._images.to_uint8`: times 255, rounded half to even).
 
     Parameters
     ----------
@@ -97,7 +111,7 @@ def to_uint8(image, name="image"):
         raise InputError(
             f"{name} is a float image with values in [{lo:g}, {hi:g}]; expected [0, 1]"
         )
-    return (a * 255.0 + 0.5).astype(np.uint8)
+    return to_uint8(a)
 
 
 def to_png(image, *, compression=1, name="image"):
@@ -120,7 +134,7 @@ def to_png(image, *, compression=1, name="image"):
     >>> to_png(np.ones((4, 6), np.float32))[:8]
     b'\\x89PNG\\r\\n\\x1a\\n'
     """
-    img = to_uint8(image, name)
+    img = check_picture(image, name)
     if img.ndim == 3:
         img = img[:, :, ::-1]
     ok, buf = cv2.imencode(
@@ -254,7 +268,7 @@ def draw_marks(image, marks, *, zoom=1, radius=6):
     """
     zoom = check_int(zoom, "zoom", low=1, high=64)
     radius = check_int(radius, "radius", low=1, high=100)
-    grey = to_uint8(image)
+    grey = check_picture(image)
     if grey.ndim == 3:
         grey = cv2.cvtColor(grey, cv2.COLOR_RGB2GRAY)
     if zoom > 1:
@@ -322,10 +336,158 @@ def thumbnail(image, side):
     small = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
     if small.ndim == 2:
         small = np.repeat(small[..., None], 3, axis=2)
-    out = np.full((side, side, 3), 255, np.uint8)
+    out = np.full((side, side, 3), UINT8_MAX, np.uint8)
     y, x = (side - small.shape[0]) // 2, (side - small.shape[1]) // 2
     out[y : y + small.shape[0], x : x + small.shape[1]] = small
     return out
+
+
+#: Pixels between grid cells and around the grid.
+GRID_GAP = 6
+#: Height of the caption band under each grid cell, in pixels.
+GRID_LABEL = 14
+#: Thickness (OpenCV's) of the coloured outline drawn just outside a grid cell.
+GRID_OUTLINE = 3
+#: Caption font scale (OpenCV's Hershey simplex), colour (RGB), and the width
+#: of one character at that scale in pixels (how many fit under a cell).
+GRID_FONT_SCALE, GRID_TEXT_COLOUR, GRID_CHAR_WIDTH = 0.35, (40, 40, 40), 7
+
+
+def grid_size(*, columns, rows, cell, gap=GRID_GAP, label=GRID_LABEL):
+    """The (width, height) in pixels of a grid of ``columns`` x ``rows`` cells."""
+    return gap + columns * (cell + gap), gap + rows * (cell + label + gap)
+
+
+def grid_cell_at(px, py, *, columns, rows, cell, gap=GRID_GAP, label=GRID_LABEL):
+    """The (column, row) of the grid cell under display pixel (px, py), or None.
+
+    Cell (c, r) covers ``[gap + c * (cell + gap), gap + c * (cell + gap) + cell)``
+    horizontally and the same with ``cell + label`` vertically; clicks in the
+    gaps between cells select nothing. The inverse of :func:`grid_picture`'s
+    layout.
+
+    Examples
+    --------
+    >>> grid_cell_at(10, 10, columns=2, rows=2, cell=50)
+    (0, 0)
+    >>> grid_cell_at(58, 10, columns=2, rows=2, cell=50) is None  # between two cells
+    True
+    """
+    pitch_x, pitch_y = cell + gap, cell + label + gap
+    c, dx = divmod(float(px) - gap, pitch_x)
+    r, dy = divmod(float(py) - gap, pitch_y)
+    c, r = int(c), int(r)
+    if not (0 <= c < columns and 0 <= r < rows) or dx >= cell or dy >= cell + label:
+        return None
+    return c, r
+
+
+def grid_picture(thumbs, labels, *, columns, rows, cell, outlines=None):
+    """Thumbnails in a grid, row by row, a caption under each, some outlined.
+
+    Parameters
+    ----------
+    thumbs : sequence of uint8 (cell, cell, 3)
+        At most ``columns * rows`` thumbnails (:func:`thumbnail` makes them).
+    labels : sequence of str
+        One caption per thumbnail, cut to fit the cell (a ``~`` marks the cut).
+    columns, rows : int
+        The grid's size in cells; the picture is :func:`grid_size` pixels.
+    cell : int
+        Side of a cell in pixels.
+    outlines : sequence of RGB tuple or None, optional
+        One per thumbnail: the colour of a frame just outside it, or None.
+
+    Returns
+    -------
+    uint8 (H, W, 3)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> cells = [np.zeros((32, 32, 3), np.uint8)] * 3
+    >>> pic = grid_picture(cells, ["a", "b", "c"], columns=2, rows=2, cell=32,
+    ...                    outlines=[None, (255, 0, 0), None])
+    >>> pic.shape, pic[GRID_GAP - 2, 2 * GRID_GAP + 32 + 5].tolist()
+    ((110, 82, 3), [255, 0, 0])
+    """
+    w, h = grid_size(columns=columns, rows=rows, cell=cell)
+    pic = np.full((h, w, 3), UINT8_MAX, np.uint8)
+    outlines = [None] * len(thumbs) if outlines is None else outlines
+    width = cell // GRID_CHAR_WIDTH
+    for k, (thumb, text, colour) in enumerate(zip(thumbs, labels, outlines, strict=True)):
+        r, c = divmod(k, columns)
+        x, y = GRID_GAP + c * (cell + GRID_GAP), GRID_GAP + r * (cell + GRID_LABEL + GRID_GAP)
+        pic[y : y + cell, x : x + cell] = thumb
+        if colour is not None:
+            # OpenCV draws a rectangle of thickness 3 as a 5 px band centred on
+            # its corners' lines: here 1 to 5 px outside the cell, framing the
+            # thumbnail without covering it.
+            cv2.rectangle(pic, (x - 3, y - 3), (x + cell + 2, y + cell + 2), colour, GRID_OUTLINE)
+        text = str(text)
+        if len(text) > width:
+            text = text[: width - 1] + "~"
+        cv2.putText(
+            pic,
+            text,
+            (x, y + cell + GRID_LABEL - 3),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            GRID_FONT_SCALE,
+            GRID_TEXT_COLOUR,
+            1,
+            cv2.LINE_AA,
+        )
+    return pic
+
+
+#: Colour of the frame of the selected thumbnail in a strip (RGB).
+STRIP_SELECTED = (230, 25, 75)
+
+
+def strip_picture(thumbs, *, per_row=None, border=0, selected=None):
+    """Thumbnails side by side, in rows of ``per_row``, optionally framed.
+
+    Parameters
+    ----------
+    thumbs : sequence of uint8 (h, w, 3)
+        All of one size.
+    per_row : int, optional
+        Start a new row after this many (default: one row). The last row is
+        filled up with white cells.
+    border : int
+        Width of a white frame around each thumbnail, in pixels.
+    selected : int, optional
+        The thumbnail whose frame is drawn in :data:`STRIP_SELECTED`.
+
+    Returns
+    -------
+    uint8 (H, W, 3)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> cells = [np.zeros((10, 10, 3), np.uint8)] * 5
+    >>> strip_picture(cells, per_row=2).shape
+    (30, 20, 3)
+    >>> pic = strip_picture(cells, border=3, selected=1)
+    >>> pic.shape, pic[0, 16].tolist(), pic[0, 0].tolist()
+    ((16, 80, 3), [230, 25, 75], [255, 255, 255])
+    """
+    cells = []
+    for i, t in enumerate(thumbs):
+        if border:
+            shape = (t.shape[0] + 2 * border, t.shape[1] + 2 * border, 3)
+            framed = np.full(shape, UINT8_MAX, np.uint8)
+            if i == selected:
+                framed[:] = STRIP_SELECTED
+            framed[border:-border, border:-border] = t
+            t = framed
+        cells.append(t)
+    if per_row is not None and len(cells) > per_row:
+        cells += [np.full_like(cells[0], UINT8_MAX)] * (-len(cells) % per_row)
+    per_row = len(cells) if per_row is None else per_row
+    rows = [cells[s : s + per_row] for s in range(0, len(cells), per_row)]
+    return np.concatenate([np.concatenate(r, 1) for r in rows], 0)
 
 
 def show_png(widget, picture):
@@ -358,3 +520,62 @@ class WidgetBar:
 
     def set_description(self, desc, refresh=True):
         self.widget.description = str(desc)[:24]
+
+
+#: Colour of error messages in a widget's status line (CSS).
+ERROR_COLOUR = "#b00"
+
+
+def error_html(exc):
+    """The status-line HTML of an error: its message, escaped, in :data:`ERROR_COLOUR`.
+
+    Examples
+    --------
+    >>> error_html(ValueError("<b>no</b>"))
+    "<span style='color:#b00'>&lt;b&gt;no&lt;/b&gt;</span>"
+    """
+    return f"<span style='color:{ERROR_COLOUR}'>{html.escape(str(exc))}</span>"
+
+
+def report_errors(status, fn, *args, on_error=None):
+    """Run a widget's handler ``fn(*args)``; show a package error in the status line.
+
+    The one way every widget turns what went wrong into something the user
+    reads: a :class:`~sketchsoup_nb.errors.SketchSoupError` (bad input, a
+    sketch that cannot be registered, no path, ...) is shown in ``status``
+    (an ``ipywidgets.HTML``) with its message HTML-escaped, instead of
+    reaching the kernel log; any other exception is a bug and propagates.
+
+    Parameters
+    ----------
+    status : ipywidgets.HTML
+        Anything with a ``value``.
+    fn : callable
+    *args
+        Passed to ``fn``.
+    on_error : callable, optional
+        Called (without arguments) before the message is shown, to undo a
+        half-shown state (e.g. hide a progress bar).
+
+    Returns
+    -------
+    The result of ``fn``, or None when it raised a package error.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> from sketchsoup_nb.errors import InputError
+    >>> status = SimpleNamespace(value="")
+    >>> def bad():
+    ...     raise InputError("x must be <b>positive</b>")
+    >>> report_errors(status, bad)
+    >>> status.value
+    "<span style='color:#b00'>x must be &lt;b&gt;positive&lt;/b&gt;</span>"
+    """
+    try:
+        return fn(*args)
+    except SketchSoupError as exc:
+        if on_error is not None:
+            on_error()
+        status.value = error_html(exc)
+        return None

@@ -11,7 +11,8 @@ import pytest
 
 import sketchsoup_nb as ss
 from sketchsoup_nb.collection import Collection
-from sketchsoup_nb.widgets._browser import GAP, LABEL
+from sketchsoup_nb.widgets._utils import GRID_GAP as GAP
+from sketchsoup_nb.widgets._utils import GRID_LABEL as LABEL
 
 from browser_harness import (  # isort: skip (on sys.path through conftest)
     DUMP_CELL,

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from sketchsoup_nb.datasets import deformed_pair, synthetic_sketches
+from sketchsoup_nb.datasets import deformed_pair, endpoint_error, synthetic_sketches
 from sketchsoup_nb.errors import InputError
 
 
@@ -45,3 +45,25 @@ def test_bad_arguments(sketch):
         deformed_pair(sketch, 0.9)
     with pytest.raises(InputError, match="erase"):
         deformed_pair(sketch, 0.05, erase=2.0)
+
+
+def test_registration_error_is_zero_for_the_truth(sketch):
+    pair = deformed_pair(sketch, 0.06, seed=1)
+    assert pair.registration_error(pair.truth) == 0.0
+    ys, xs = np.nonzero(sketch < 0.5)
+    unmoved = np.median(np.hypot(*pair.truth[ys, xs].T))
+    assert pair.registration_error(np.zeros_like(pair.truth)) == pytest.approx(unmoved)
+
+
+def test_endpoint_error_rounds_to_the_nearest_pixel_and_checks_shapes():
+    field = np.zeros((4, 5, 2), np.float32)
+    field[1, 2] = (3.0, 4.0)
+    # (2.4, 0.6) reads the field at pixel (2, 1); points off the image read the border.
+    assert endpoint_error(field, [[2.4, 0.6]], [[2.4, 0.6]]) == 5.0
+    assert endpoint_error(field, [[-7.0, 9.0]], [[-7.0, 9.0]]) == 0.0
+    with pytest.raises(InputError, match=r"\(H, W, 2\)"):
+        endpoint_error(field[..., 0], [[0, 0]], [[0, 0]])
+    with pytest.raises(InputError, match="two \\(K, 2\\) arrays"):
+        endpoint_error(field, [[0, 0]], [[0, 0], [1, 1]])
+    with pytest.raises(InputError, match="at least one point"):
+        endpoint_error(field, np.zeros((0, 2)), np.zeros((0, 2)))

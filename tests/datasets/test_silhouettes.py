@@ -259,3 +259,28 @@ def test_bad_arguments_name_the_argument(kwargs, argument):
 def test_repr_is_short():
     text = repr(synthetic_silhouettes(2, "leaf", size=32))
     assert text.startswith("SyntheticSilhouettes(family='leaf', n=2") and len(text) < 200
+
+
+def test_values_extremes_and_kendall_tau_read_the_hidden_parameters():
+    coll = synthetic_silhouettes(12, "bottle", size=32, dims=2)
+    for param in (0, 1, "neck", "shoulder"):
+        column = coll.param_names.index(param) if isinstance(param, str) else param
+        values = coll.values(param)
+        assert list(values) == coll.names
+        assert list(values.values()) == coll.params[:, column].tolist()
+        lo, hi = coll.extremes(param)
+        assert values[lo] == min(values.values()) and values[hi] == max(values.values())
+        ordered = sorted(coll.names, key=values.get)
+        assert coll.kendall_tau(ordered, param) == pytest.approx(1.0)
+        assert coll.kendall_tau(ordered[::-1], param) == pytest.approx(-1.0)
+    swapped = sorted(coll.names, key=coll.values().get)
+    swapped[0], swapped[-1] = swapped[-1], swapped[0]
+    assert -1.0 < coll.kendall_tau(swapped) < 1.0
+    with pytest.raises(InputError, match="'nope'"):
+        coll.kendall_tau([coll.names[0], "nope"])
+    with pytest.raises(InputError, match="at least two"):
+        coll.kendall_tau(coll.names[:1])
+    with pytest.raises(InputError, match="param must be"):
+        coll.values("fork")
+    with pytest.raises(InputError, match="param must be between"):
+        coll.extremes(4)

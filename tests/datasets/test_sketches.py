@@ -215,3 +215,38 @@ def test_bad_view_arguments_raise_input_error():
 def test_docstring_examples():
     result = doctest.testmod(_sketches, optionflags=doctest.NORMALIZE_WHITESPACE)
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_registration_error_is_the_median_over_pairs_of_the_endpoint_error():
+    data = make("mug", size=128)
+    shift = np.array([1.5, -2.0], np.float32)
+
+    class Shifted:
+        """A 'registration' that moves every pixel of every view by one vector."""
+
+        n, shape = VIEWS, data.images[0].shape
+
+        def warp_field(self, i, j):
+            return np.broadcast_to(shift, self.shape + (2,))
+
+    def by_hand(move):
+        per_pair = []
+        for i in range(VIEWS):
+            for j in range(VIEWS):
+                c = data.correspondences(i, j).astype(np.float64) if i != j else []
+                if len(c):
+                    per_pair.append(np.median(np.hypot(*(c[:, :2] + move - c[:, 2:]).T)))
+        return np.median(per_pair)
+
+    got = data.registration_error(Shifted())
+    assert got == pytest.approx(by_hand(shift), rel=1e-12)
+    assert data.registration_error(Shifted().warp_field) == got  # a callable field(i, j)
+    assert data.registration_error() == pytest.approx(by_hand(0.0), rel=1e-12)
+    assert data.registration_error(lambda i, j: np.zeros((128, 128, 2))) == (
+        data.registration_error()
+    )
+    Shifted.n = VIEWS - 1
+    with pytest.raises(InputError, match="register data.images"):
+        data.registration_error(Shifted())
+    with pytest.raises(InputError, match="SketchSpace, a callable"):
+        data.registration_error("space.npz")

@@ -1,12 +1,13 @@
 """CollectionBrowser: clicks on the grid, roles, and the sequences its buttons find."""
 
-import numpy as np
 import pytest
-from scipy.stats import kendalltau
 
 from sketchsoup_nb.errors import InputError
 from sketchsoup_nb.widgets import CollectionBrowser, MorphPlayer
-from sketchsoup_nb.widgets._browser import GAP, LABEL, ROLE_COLOURS, grid_cell_at
+from sketchsoup_nb.widgets._browser import ROLE_COLOURS
+from sketchsoup_nb.widgets._utils import GRID_GAP as GAP
+from sketchsoup_nb.widgets._utils import GRID_LABEL as LABEL
+from sketchsoup_nb.widgets._utils import grid_cell_at
 
 
 def _centre(browser, image_id):
@@ -60,8 +61,7 @@ def test_clicks_set_roles_and_are_drawn(fish):
 
 def test_path_tour_explore_and_morph(fish):
     data, coll = fish
-    value = dict(zip(data.names, data.params[:, 0], strict=True))
-    lo, hi = min(value, key=value.get), max(value, key=value.get)
+    lo, hi = data.extremes()
     b = CollectionBrowser(coll, columns=6, rows=4, cell=48, k=6, length=10)
     with pytest.raises(InputError, match="source and a target"):
         b.find_path()
@@ -72,7 +72,7 @@ def test_path_tour_explore_and_morph(fish):
     b.select(hi, "target")
     ids = b.find_path()
     assert coll.graph is not None and ids[0] == lo and ids[-1] == hi
-    assert kendalltau(np.arange(len(ids)), [value[i] for i in ids]).statistic >= 0.9
+    assert data.kendall_tau(ids) >= 0.9
     assert b.ids == ids and b._strip.layout.display == "block"
     assert f"{len(ids)} images" in b._status.value
     mid = ids[len(ids) // 2]

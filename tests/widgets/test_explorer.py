@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import sketchsoup_nb as ss
-from sketchsoup_nb.errors import InputError
+from sketchsoup_nb.errors import InputError, RegistrationError
 from sketchsoup_nb.sketch import embedding_picture
 from sketchsoup_nb.widgets import EmbeddingExplorer, picture_to_embedding
 
@@ -183,11 +183,10 @@ def test_flip_swap_and_add_a_sketch(mug, tmp_path):
     assert ex.frames_rendered == n + 1 and np.allclose(ex.last_xy, space.embedding[3])
 
 
-def test_upload_adds_the_sketch(mug, tmp_path):
-    space = ss.register(mug.images[:3], iterations=1, refine=1)
-    ex = EmbeddingExplorer(space, size=300, background=False)
-    png = cv2.imencode(".png", as_uint8(mug.images[3]))[1].tobytes()
-    ex._upload.value = (
+def _upload(explorer, image):
+    """Hand ``image`` (float grey) to the explorer's upload button as a PNG file."""
+    png = cv2.imencode(".png", as_uint8(image))[1].tobytes()
+    explorer._upload.value = (
         {
             "name": "drawn.png",
             "type": "image/png",
@@ -196,5 +195,33 @@ def test_upload_adds_the_sketch(mug, tmp_path):
             "last_modified": datetime.datetime.now(datetime.UTC),
         },
     )
+
+
+def test_upload_adds_the_sketch(mug, tmp_path):
+    space = ss.register(mug.images[:3], iterations=1, refine=1)
+    ex = EmbeddingExplorer(space, size=300, background=False)
+    _upload(ex, mug.images[3])
     assert space.n == 4 and ex._upload.value == ()
     assert "added sketch 3" in ex._status.value
+
+
+@pytest.mark.parametrize(
+    "ink, error, message",
+    [
+        (None, InputError, "is blank"),
+        # One tiny dot has ink, but too few stroke samples to mesh.
+        ((slice(60, 62), slice(60, 62)), RegistrationError, "point samples"),
+    ],
+)
+def test_upload_of_an_unusable_drawing_is_shown_not_raised(small_space, ink, error, message):
+    ex = EmbeddingExplorer(small_space, size=300, background=False)
+    image = np.ones(small_space.shape, np.float32)
+    if ink is not None:
+        image[ink] = 0.0
+    n = small_space.n
+    with pytest.raises(error, match=message):  # what the handler turns into a status line
+        small_space.add_sketch(image)
+    _upload(ex, image)  # does not raise
+    assert message in ex._status.value and "color:#b00" in ex._status.value
+    assert small_space.n == n and ex._upload.value == ()
+    assert ex._progress.layout.visibility == "hidden"

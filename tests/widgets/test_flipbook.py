@@ -70,6 +70,15 @@ def test_bad_input(frames):
         book.save("book.txt")
 
 
+def test_export_errors_are_shown_escaped(frames, tmp_path):
+    book = FlipBook(frames, path=str(tmp_path / "first.gif"))
+    assert book._path.value.endswith("first.gif")
+    book._path.value = "<b>book</b>.txt"
+    book._export.click()  # the button's handler: the error goes to the status line
+    assert "unsupported extension" in book._status.value
+    assert "&lt;b&gt;book&lt;/b&gt;.txt" in book._status.value and "<b>" not in book._status.value
+
+
 def test_set_frames_replaces_the_frames_and_resets(frames):
     book = FlipBook(frames, fps=10)
     book.frame = 4

@@ -78,3 +78,47 @@ def test_check_position():
     assert _utils.check_position(-0.5, 9.5, (10, 10), "p") == (-0.5, 9.5)
     with pytest.raises(InputError, match="outside the sketch, which is 10x10"):
         _utils.check_position(10, 0, (10, 10), "p")
+
+
+def test_report_errors_shows_package_errors_and_lets_bugs_through():
+    from types import SimpleNamespace
+
+    from sketchsoup_nb.errors import NoPathError
+
+    status, undone = SimpleNamespace(value=""), []
+
+    def fail(exc):
+        raise exc
+
+    assert _utils.report_errors(status, lambda x: x + 1, 1) == 2 and status.value == ""
+    error = NoPathError("no path <a> to <b>")
+    _utils.report_errors(status, fail, error, on_error=lambda: undone.append(True))
+    assert status.value == _utils.error_html(error) and undone == [True]
+    assert "&lt;a&gt;" in status.value and "<a>" not in status.value
+    with pytest.raises(ZeroDivisionError):
+        _utils.report_errors(status, fail, ZeroDivisionError("a bug"))
+
+
+def test_grid_and_strip_pictures_lay_out_the_thumbnails():
+    side = 20
+    thumbs = [np.full((side, side, 3), 10 * k, np.uint8) for k in range(5)]
+    kw = dict(columns=3, rows=2, cell=side)
+    pic = _utils.grid_picture(thumbs, list("abcde"), outlines=[None, (1, 2, 3)] + [None] * 3, **kw)
+    assert pic.shape[1::-1] == _utils.grid_size(**kw)
+    gap, label = _utils.GRID_GAP, _utils.GRID_LABEL
+    for k in range(5):
+        r, c = divmod(k, 3)
+        x, y = gap + c * (side + gap), gap + r * (side + label + gap)
+        assert _utils.grid_cell_at(x, y, **kw) == (c, r)
+        assert (pic[y : y + side, x : x + side] == 10 * k).all()
+    x = gap + side + gap
+    # The outline frames cell 1 from 1 to 5 px outside it; cell 0 has none.
+    assert pic[gap - 1, x + 5].tolist() == pic[gap - 5, x + 5].tolist() == [1, 2, 3]
+    assert pic[gap - 1, gap + 5].tolist() == [255, 255, 255]
+    rows = _utils.strip_picture(thumbs, per_row=2)
+    assert rows.shape == (3 * side, 2 * side, 3)
+    assert (rows[2 * side :, side:] == 255).all()  # the last row is filled with white
+    framed = _utils.strip_picture(thumbs, border=3, selected=4)
+    assert framed.shape == (side + 6, 5 * (side + 6), 3)
+    assert framed[0, 4 * (side + 6)].tolist() == list(_utils.STRIP_SELECTED)
+    assert (framed[3:-3, 3 : 3 + side] == 0).all()

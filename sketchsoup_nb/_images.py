@@ -1,0 +1,50 @@
+"""The one rule by which the package turns float images into 8-bit ones.
+
+A float image in [0, 1] becomes uint8 by clipping to [0, 1], scaling by
+:data:`UINT8_MAX` and rounding half to even (``np.rint``, the rounding
+OpenCV's ``saturate_cast`` uses too); values already on the 0..255 scale
+(blended colours) are rounded the same way and saturated. Every writer,
+picture and widget goes through these two functions, so a grey level never
+depends on which module produced it.
+"""
+
+import numpy as np
+
+__all__ = ["UINT8_MAX", "levels_to_uint8", "to_uint8"]
+
+#: The 8-bit value of white paper (float intensity 1.0).
+UINT8_MAX = 255
+
+
+def to_uint8(image):
+    """A float image in [0, 1] as uint8: clipped, scaled by 255, rounded half to even.
+
+    Parameters
+    ----------
+    image : array_like
+        Float values; those outside [0, 1] are clipped.
+
+    Returns
+    -------
+    numpy.ndarray
+        uint8, of the same shape.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> to_uint8(np.array([-0.2, 0.0, 0.5, 0.999, 1.0, 1.5], np.float32)).tolist()
+    [0, 0, 128, 255, 255, 255]
+    """
+    return levels_to_uint8(np.clip(image, 0.0, 1.0) * UINT8_MAX)
+
+
+def levels_to_uint8(values):
+    """Float values on the 0..255 scale as uint8: rounded half to even, saturated.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> levels_to_uint8(np.array([-3.0, 0.5, 1.5, 127.49, 300.0])).tolist()
+    [0, 0, 2, 127, 255]
+    """
+    return np.clip(np.rint(values), 0, UINT8_MAX).astype(np.uint8)

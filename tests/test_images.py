@@ -1,0 +1,36 @@
+"""The one float-to-uint8 rule, and the writers and pictures that follow it."""
+
+import cv2
+import numpy as np
+import pytest
+
+from sketchsoup_nb import io
+from sketchsoup_nb._images import levels_to_uint8, to_uint8
+from sketchsoup_nb.widgets import to_png
+
+
+def test_clips_scales_and_rounds_half_to_even():
+    # k + 0.5 levels exactly: 0.5 and 2.5 go down to the even level, 1.5 up.
+    halves = np.array([0.5, 1.5, 2.5, 253.5], np.float64) / 255.0
+    assert to_uint8(halves).tolist() == np.rint(halves * 255).astype(int).tolist()
+    assert levels_to_uint8(np.array([0.5, 1.5, 2.5, 253.5])).tolist() == [0, 2, 2, 254]
+    assert to_uint8(np.array([-1.0, 0.0, 1.0, 2.0])).tolist() == [0, 0, 255, 255]
+    assert to_uint8(np.array([np.nextafter(1 / 510, 0)])).tolist() == [0]
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_every_level_round_trips(dtype):
+    levels = np.arange(256, dtype=np.uint8)
+    assert np.array_equal(to_uint8(levels.astype(dtype) / 255), levels)
+    assert to_uint8(levels.astype(dtype)).dtype == np.uint8
+
+
+def test_writers_and_widgets_use_the_rule(tmp_path):
+    rng = np.random.default_rng(0)
+    img = rng.random((16, 20)).astype(np.float32)
+    img[0, :4] = np.array([0.5, 1.5, 2.5, 3.5]) / 255  # near-halves: rounding matters
+    expected = to_uint8(img)
+    io.save_image(tmp_path / "a.png", img)
+    assert np.array_equal(cv2.imread(str(tmp_path / "a.png"), cv2.IMREAD_GRAYSCALE), expected)
+    png = np.frombuffer(to_png(img), np.uint8)
+    assert np.array_equal(cv2.imdecode(png, cv2.IMREAD_GRAYSCALE), expected)
