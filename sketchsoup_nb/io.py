@@ -82,6 +82,8 @@ sys.modules[__name__].__class__ = _IoModule
 INK_THRESHOLD = 0.5
 
 _MIN_SIDE = 8
+#: Longest canvas side :func:`load_sketches` accepts for ``size``, in pixels.
+MAX_CANVAS_SIDE = 1 << 15
 
 
 @contextlib.contextmanager
@@ -136,6 +138,7 @@ def _image_size(path, data):
     except (UnidentifiedImageError, OSError, ValueError):
         return None
     except Image.DecompressionBombError:
+        # Pillow refuses to open it: report a size over any pixel limit.
         return (1 << 30, 1)
 
 
@@ -333,7 +336,7 @@ def load_sketches(source, *, size=None, max_pixels=None, min_count=2):
     ((50, 62), 2)
     """
     if size is not None:
-        size = check_int(size, "size", low=_MIN_SIDE, high=1 << 15)
+        size = check_int(size, "size", low=_MIN_SIDE, high=MAX_CANVAS_SIDE)
     if _is_path(source):
         p = Path(source)
         if p.is_dir() or not p.exists():
