@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
+from .._images import to_uint8
 from .._validate import check_array_image, check_choice, check_int, check_number
 from ..errors import InputError
 
@@ -91,7 +92,7 @@ def foreground_mask(image, *, threshold=None, name="image"):
     near_white = img.min(axis=2) >= NEAR_WHITE if img.ndim == 3 else img >= NEAR_WHITE
     if _border(near_white).mean() >= 0.5:
         return ~near_white
-    g8 = np.round(grey * 255).astype(np.uint8)
+    g8 = to_uint8(grey)
     t, _ = cv2.threshold(g8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     high = g8 > t
     sep = _separability(g8.astype(np.float64), high)
