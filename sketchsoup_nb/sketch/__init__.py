@@ -5,6 +5,7 @@ Ideation using Design Sketches*, Computer Graphics Forum 2017.
 """
 
 from ._embed import DesignSpace, design_distances
+from ._engine import RegistrationParams, check_correspondences
 from ._match import chi2_cost, match_points, patch_descriptors, shape_contexts
 from ._pictures import (
     embedding_picture,
@@ -21,6 +22,8 @@ from ._warp import DenseInterpolator, Mesh, MeshWarper, build_mesh
 
 __all__ = [
     "register",
+    "RegistrationParams",
+    "check_correspondences",
     "SketchSpace",
     "DesignSpace",
     "design_distances",

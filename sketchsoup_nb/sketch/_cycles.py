@@ -8,10 +8,20 @@ r -> q' in j lands within ``eps`` of q (eq. 1, since T_ik + T_kj = q' - p).
 Confirmations are stored as one bit per third sketch in a ``uint64`` per
 match: memory is N^2 x points x 8 bytes, never N^3 x points, and a score is
 a population count. This caps a registration at 64 sketches.
+
+References
+----------
+.. [1] R. Arora, I. Darolia, V. P. Namboodiri, K. Singh, A. Bousseau,
+   "SketchSoup: Exploratory Ideation using Design Sketches", Computer
+   Graphics Forum 36(8), 2017, sections 3.3 and 3.5, eq. (1).
+.. [2] T. Zhou, Y. J. Lee, S. X. Yu, A. A. Efros, "FlowWeb: Joint Image Set
+   Alignment by Weaving Consistent, Pixel-wise Correspondences", CVPR 2015
+   ([ZJLYE15] in [1]).
 """
 
 import numpy as np
 
+#: One confirmation bit per third sketch in a uint64.
 MAX_SKETCHES = 64
 
 
@@ -31,6 +41,28 @@ def confirmations(positions, target, i, j, eps):
     i, j : int
     eps : float
         Tolerance in pixels (paper: 0.02 max(h, w)).
+
+    Returns
+    -------
+    uint64 (K_i,)
+        Bit k is set when sketch k confirms the match (0 for unmatched
+        samples).
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, section 3.3, eq. (1).
+
+    Examples
+    --------
+    One sample per sketch, all matched to one another: going 0 -> 1 -> 2
+    lands where 0 -> 2 does, so sketch 1 confirms the match (bit 1).
+
+    >>> import numpy as np
+    >>> positions = [np.array([[0.0, 0.0]]), np.array([[1.0, 0.0]]), np.array([[3.0, 0.0]])]
+    >>> same = np.array([0])
+    >>> target = [[None if a == b else same for b in range(3)] for a in range(3)]
+    >>> confirmations(positions, target, 0, 2, eps=0.5).tolist()
+    [2]
     """
     n = len(positions)
     q = target[i][j]
@@ -54,7 +86,12 @@ def confirmations(positions, target, i, j, eps):
 
 
 def all_confirmations(positions, target, eps):
-    """``masks[i][j]`` for every ordered pair (None on the diagonal)."""
+    """``masks[i][j]`` of :func:`confirmations` for every ordered pair (None on the diagonal).
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, section 3.3, eq. (1).
+    """
     n = len(positions)
     return [
         [None if i == j else confirmations(positions, target, i, j, eps) for j in range(n)]
@@ -66,6 +103,37 @@ def scores_from(masks, fixed=None, n=None):
     """Cycle-consistency scores (eq. 1) from confirmation masks.
 
     Fixed (user) matches score ``N - 2``, the highest possible (section 3.5).
+
+    Parameters
+    ----------
+    masks : list of lists of uint64 arrays
+        From :func:`all_confirmations`.
+    fixed : list of lists of int arrays or None, optional
+        ``fixed[i][j]``: the rows of i whose matches into j are fixed.
+    n : int, optional
+        Number of sketches (default ``len(masks)``).
+
+    Returns
+    -------
+    list of lists of int64 arrays
+        ``scores[i][j][p]``: how many sketches confirm p's match (eq. 1).
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, sections 3.3 and 3.5, eq. (1).
+
+    Examples
+    --------
+    Four sketches of two samples each; sketch 2 confirms sample 0's match
+    from sketch 0 into 1, and sample 1's match is a user's:
+
+    >>> import numpy as np
+    >>> masks = [[None if i == j else np.zeros(2, np.uint64) for j in range(4)] for i in range(4)]
+    >>> masks[0][1][0] = 1 << 2
+    >>> fixed = [[None] * 4 for _ in range(4)]
+    >>> fixed[0][1] = np.array([1])
+    >>> scores_from(masks, fixed)[0][1].tolist()
+    [1, 2]
     """
     n = n or len(masks)
     out = [[None] * n for _ in range(n)]
@@ -93,6 +161,11 @@ def improve(positions, target, masks, scores, fixed=None):
     -------
     new_target : like ``target``
     n_replaced : int
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, section 3.3 ("Cycle-consistency
+       improvement"), after FlowWeb [ZJLYE15].
     """
     n = len(positions)
     new = [[None if t is None else t.copy() for t in row] for row in target]

@@ -8,6 +8,16 @@ one, else the centre-line pixel nearest the cell centre.
 
 Every length is given for the paper's images (about 500 px) and scaled by
 ``max(h, w) / 500``.
+
+References
+----------
+.. [1] R. Arora, I. Darolia, V. P. Namboodiri, K. Singh, A. Bousseau,
+   "SketchSoup: Exploratory Ideation using Design Sketches", Computer
+   Graphics Forum 36(8), 2017, section 3.1.
+.. [2] Q. Zhang, X. Shen, L. Xu, J. Jia, "Rolling Guidance Filter", ECCV
+   2014 ([ZSXJ14] in [1]).
+.. [3] C. Harris, M. Stephens, "A Combined Corner and Edge Detector", Alvey
+   Vision Conference 1988 ([HS88] in [1]).
 """
 
 from dataclasses import dataclass
@@ -37,28 +47,33 @@ class Preprocessed:
         (1 = black ink); the intensity the centre lines are traced on.
     centerline : bool (H, W)
         Thinned strokes.
-    line_points, line_normals : float32 (L, 2)
-        Sub-pixel centre-line positions and stroke normals, one per
-        centre-line pixel in row-major order.
     samples : float32 (K, 2)
         Point samples (x, y), one per grid cell that holds a centre line.
     is_junction : bool (K,)
         Whether the sample is a Harris corner rather than the nearest
         centre-line pixel.
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, section 3.1.
     """
 
     image: np.ndarray
     filtered: np.ndarray
     ink: np.ndarray
     centerline: np.ndarray
-    line_points: np.ndarray
-    line_normals: np.ndarray
     samples: np.ndarray
     is_junction: np.ndarray
 
 
 def scale_of(shape):
-    """How much larger than the paper's ~500 px images this sketch is."""
+    """How much larger than the paper's ~500 px images this sketch is.
+
+    Examples
+    --------
+    >>> scale_of((250, 1000))
+    2.0
+    """
     return max(shape) / PAPER_SIZE
 
 
@@ -85,6 +100,15 @@ def remove_hatching(image, *, sigma_space=4.0, sigma_color=0.05, iterations=4):
         Range sigma on the [0, 1] intensity scale.
     iterations : int
         Steps in all, the Gaussian one included.
+
+    Returns
+    -------
+    float32 (H, W) in [0, 1]
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, section 3.1 ("Hatching removal").
+    .. [2] Zhang, Shen, Xu, Jia, Rolling Guidance Filter, ECCV 2014.
     """
     s = max(1.5, sigma_space * scale_of(image.shape))
     src = np.ascontiguousarray(image, np.float32)
@@ -114,6 +138,11 @@ def centerlines(filtered, *, blur=1.0, high=0.35, low=0.15):
         ink at -1, 0, +1 pixel.
     normals : float32 (L, 2)
         Unit stroke normals at those points.
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, section 3.1 ("Contour thinning and
+       sampling": like Canny, but on the intensity rather than its gradient).
     """
     sigma = max(0.5, blur * scale_of(filtered.shape))
     ink = cv2.GaussianBlur(1.0 - filtered, (0, 0), sigma).astype(np.float32)
@@ -164,6 +193,11 @@ def sample_points(ink, line, *, cell=10.0, harris_k=0.04, harris_quality=0.05):
     is_junction : bool (K,)
     pixel_index : int64 (K,)
         Index of each sample among the centre-line pixels in row-major order.
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, section 3.1 (a 10 x 10 grid,
+       Harris corners [HS88] first).
     """
     h, w = line.shape
     c = max(3.0, cell * scale_of(line.shape))
@@ -225,14 +259,20 @@ def preprocess(
 
     Raises
     ------
+    InputError
+        ``cell`` out of range.
     RegistrationError
         Fewer than 3 samples: nothing to mesh.
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, section 3.1.
     """
     check_number(cell, "cell", low=1.0, high=200.0)
     filtered = remove_hatching(
         image, sigma_space=rgf_sigma_space, sigma_color=rgf_sigma_color, iterations=rgf_iterations
     )
-    ink, line, points, normals = centerlines(filtered, blur=blur, high=high, low=low)
+    ink, line, points, _ = centerlines(filtered, blur=blur, high=high, low=low)
     samples, junction, pick = sample_points(ink, line, cell=cell)
     # Strokes samples sit on the sub-pixel ridge; junctions stay where Harris put them.
     samples[~junction] = points[pick[~junction]]
@@ -247,37 +287,6 @@ def preprocess(
         filtered=filtered,
         ink=ink,
         centerline=line,
-        line_points=points,
-        line_normals=normals,
         samples=samples,
         is_junction=junction,
     )
-
-
-class NearestLine:
-    """Nearest centre-line point of a sketch for any pixel, looked up in O(1).
-
-    Built from a distance transform with labels, once per sketch; used to
-    refine warps onto the strokes of the target sketch (point-to-line).
-    """
-
-    def __init__(self, pre):
-        line = pre.centerline
-        _, labels = cv2.distanceTransformWithLabels(
-            (~line).astype(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
-        )
-        ly, lx = np.nonzero(line)
-        lut = np.full(int(labels.max()) + 1, -1, np.int64)
-        lut[labels[ly, lx]] = np.arange(len(lx))
-        self.index = lut[labels]
-        self.points = pre.line_points.astype(np.float64)
-        self.normals = pre.line_normals.astype(np.float64)
-        self.shape = line.shape
-
-    def query(self, xy):
-        """Nearest centre-line point and its normal for (K, 2) positions."""
-        h, w = self.shape
-        x = np.clip(np.rint(xy[:, 0]).astype(np.int64), 0, w - 1)
-        y = np.clip(np.rint(xy[:, 1]).astype(np.int64), 0, h - 1)
-        k = self.index[y, x]
-        return self.points[k], self.normals[k]

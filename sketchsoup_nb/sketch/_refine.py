@@ -8,15 +8,44 @@ high-quality match constraints (eq. 3): Gauss-Newton on
 ``sum_p rho(J(W(p)) - I(p))^2`` over the ink pixels p of i, coarse to fine
 on blurred ink images, with robust (Cauchy) weights so that strokes drawn in
 one sketch only do not pull.
+
+References
+----------
+.. [1] R. Arora, I. Darolia, V. P. Namboodiri, K. Singh, A. Bousseau,
+   "SketchSoup: Exploratory Ideation using Design Sketches", Computer
+   Graphics Forum 36(8), 2017, section 3.4, eqs. (2)-(4): the energy this
+   adds an image term to.
+.. [2] S. Baker, I. Matthews, "Lucas-Kanade 20 Years On: A Unifying
+   Framework", IJCV 56(3), 2004: Gauss-Newton image alignment.
 """
+
+import weakref
 
 import cv2
 import numpy as np
 import scipy.sparse as sp
 
+#: The image-term patterns of each interpolator, dropped with it.
+_PATTERNS = weakref.WeakKeyDictionary()
+
 
 def ink_pyramid(filtered, sigmas):
-    """Blurred ink (1 - intensity) of a filtered sketch at each sigma, with gradients."""
+    """Blurred ink (1 - intensity) of a filtered sketch at each sigma, with gradients.
+
+    Returns
+    -------
+    list of (ink, gx, gy), float32 (H, W) each
+        Per sigma, coarse to fine as given: the blurred ink divided by its
+        99.5th percentile, and its x and y derivatives.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> img = np.ones((32, 32), np.float32)
+    >>> img[16, 4:28] = 0.0
+    >>> [level[0].shape for level in ink_pyramid(img, [4.0, 1.0])]
+    [(32, 32), (32, 32)]
+    """
     ink = 1.0 - np.asarray(filtered, np.float32)
     levels = []
     for s in sigmas:
@@ -112,7 +141,7 @@ class _Pattern:
 
 
 def _pattern(interp, ink_i, support, step):
-    cache = interp.__dict__.setdefault("_image_patterns", {})
+    cache = _PATTERNS.setdefault(interp, {})
     key = (id(ink_i), float(support), int(step))
     pat = cache.get(key)
     if pat is None or pat.ink is not ink_i:
@@ -142,11 +171,25 @@ def image_term(
     damping : float
         Levenberg-Marquardt damping, as a fraction of the mean diagonal.
 
+    Returns
+    -------
+    M : scipy.sparse.csr_matrix (2V, 2V)
+    b : float64 (2V,)
+        Over the unknowns ``[x_0..x_V-1, y_0..y_V-1]``, for
+        :meth:`MeshWarper.solve` (``extra=(M, b)``).
+
+    Notes
+    -----
     With J the Jacobian of the sampled ink of j with respect to the vertex
     coordinates (each pixel's row has the barycentric weights of its
     triangle's three vertices times the ink gradient), M = J^T R J and
     b = J^T R (J x - r) for the robust weights R; both are summed per pixel
     into a sparsity pattern that is computed once per sketch and level.
+
+    References
+    ----------
+    .. [1] Baker and Matthews, Lucas-Kanade 20 Years On, 2004 (Gauss-Newton
+       and Levenberg-Marquardt steps of image alignment).
     """
     ink_j, gx_j, gy_j = level_j
     pat = _pattern(interp, level_i[0], support, step)
@@ -208,10 +251,25 @@ def refine_dense(
         matches).
     steps : int
         Gauss-Newton steps per level.
+    weight : float
+        Weight of the image term at the coarsest level.
+    support, pixel_step
+        As ``support`` and ``step`` of :func:`image_term` (``pixel_step``
+        default: half the level's sigma).
+    relax : float
+        The image term weighs ``relax`` times more at the finest level than
+        at the coarsest, geometrically in between.
+    damping : float
+        Levenberg-Marquardt damping (:func:`image_term`).
 
     Returns
     -------
     (V, 2) refined warped vertices.
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, section 3.4, eqs. (2)-(4) (the
+       shape term and the point constraints kept here).
     """
     ids, targets, weights = constraints
     nl = len(sigmas)
@@ -239,6 +297,11 @@ def image_energy(interp, warped, level_i, level_j, *, support=0.05, c=0.15):
     The mean Cauchy loss ``log(1 + (r / c)^2)`` of the residuals that the
     Gauss-Newton steps minimise, over the ink pixels of i at one level; used
     to choose between refinements from different starts.
+
+    Returns
+    -------
+    float
+        0 when i has no ink above ``support``.
     """
     ink_i, ink_j = level_i[0], level_j[0]
     flat = np.flatnonzero(ink_i.ravel() > support)

@@ -1,4 +1,16 @@
-"""The result of a registration: sketches, samples, matches and pairwise warps."""
+"""The result of a registration: sketches, samples, matches and pairwise warps.
+
+A :class:`SketchSpace` holds what :func:`sketchsoup_nb.register` found
+(section 3), lays the sketches out on a plane (section 4.3), renders
+interpolated sketches (sections 4.1 and 4.2), grows by one drawing at a time
+(section 6) and saves to one versioned ``.npz``.
+
+References
+----------
+.. [1] R. Arora, I. Darolia, V. P. Namboodiri, K. Singh, A. Bousseau,
+   "SketchSoup: Exploratory Ideation using Design Sketches", Computer
+   Graphics Forum 36(8), 2017, sections 3, 4 and 6.
+"""
 
 import json
 import zipfile
@@ -12,7 +24,8 @@ from ..errors import FormatError, InputError
 from ._blend import PNG_PARAMS, Renderer
 from ._embed import DesignSpace, design_distances
 from ._embed import line_direction as _line_direction
-from ._warp import DenseInterpolator, Mesh, _frames
+from ._engine import Engine, RegistrationParams
+from ._warp import DenseInterpolator, Mesh
 
 FORMAT = "sketchsoup_nb.SketchSpace"
 VERSION = 1
@@ -36,8 +49,8 @@ class SketchSpace:
     meshes : list of Mesh
         The warping mesh of each sketch (samples first, then free grid
         vertices covering the canvas).
-    params : dict
-        The registration parameters.
+    params : RegistrationParams
+        The registration parameters; :meth:`add_sketch` uses them too.
     history : list of dict
         Per-iteration statistics (mean score, matched fraction, replaced).
     """
@@ -129,6 +142,19 @@ class SketchSpace:
         i, j = self._check_pair(i, j)
         return self._warped[i][j].copy()
 
+    def fixed_matches(self, i, j):
+        """The user matches of i into j, kept fixed during registration (section 3.5).
+
+        Returns
+        -------
+        (rows, cols) of int64 arrays, or None
+            Sample indices in i and in j; None when the pair never had any
+            (empty arrays when registration looked and found none).
+        """
+        i, j = self._check_pair(i, j)
+        f = self._fixed[i][j]
+        return None if f is None else (f[0].copy(), f[1].copy())
+
     def interpolator(self, i):
         """The per-pixel barycentric map of sketch i's mesh (built once, cached)."""
         if i not in self._interp:
@@ -188,9 +214,15 @@ class SketchSpace:
 
     @property
     def design(self):
-        """The :class:`DesignSpace` (metric MDS of d_ij and its triangulation), built once."""
+        """The :class:`DesignSpace` (metric MDS of d_ij and its triangulation), built once.
+
+        The layout uses :class:`DesignSpace`'s default seed (0) for its random
+        starts: registration stores no seed, having no randomness. Another
+        layout of the same space is ``DesignSpace(space.design_distances(),
+        seed=s)``.
+        """
         if self._design is None:
-            self._design = DesignSpace(self.design_distances(), seed=self.params.get("seed", 0))
+            self._design = DesignSpace(self.design_distances())
         return self._design
 
     @property
@@ -307,76 +339,34 @@ class SketchSpace:
             ``{(new, j): [(x_new, y_new, x_j, y_j), ...]}`` (or ``(j, new)``)
             with ``new = space.n``. Points on the existing sketch snap to its
             nearest sample; points on the new one become samples.
+        progress : callable, tqdm or True, optional
+            Reports every stage.
 
         Returns
         -------
         int
             The new sketch's index.
-        """
-        from .. import io
-        from .._progress import Progress
-        from ._register import _check_correspondences, _Engine, _preprocess, _steps
 
-        new = self.n
-        img, _ = io.fit_to_canvas(image, self.shape, name="image")
-        user = _check_correspondences(correspondences, new + 1, self.shape)
-        for i, j in user:
-            if new not in (i, j):
-                raise InputError(
-                    f"correspondences[({i}, {j})] does not involve the new sketch {new}; "
-                    "add_sketch only takes correspondences of the new sketch"
-                )
-        pairs = [(new, j) for j in range(new)] + [(j, new) for j in range(new)]
-        bar = Progress(progress, _steps(1, pairs, self.params), "preprocess")
-        pre = _preprocess(img, self.params, f"the new sketch {new}")
-        bar.step(stage="preprocess")
-        extra, links = [], []
-        for (i, j), pts in user.items():
-            for xi, yi, xj, yj in pts:
-                mine, other, o = ((xi, yi), (xj, yj), j) if i == new else ((xj, yj), (xi, yi), i)
-                d = np.hypot(*(self.samples[o] - np.array(other, np.float32)).T)
-                extra.append(mine)
-                links.append((o, int(np.argmin(d))))
-        eng = _Engine(self.shape, self.params)
-        for s in range(new):
-            eng.add(self.filtered[s], self.samples[s], int(self.is_user[s].sum()), self.meshes[s])
-            for j in range(new):
-                if s != j:
-                    key = (s, j)
-                    eng.target[key] = self._target[s][j].copy()
-                    eng.cost[key] = self._cost[s][j].copy()
-                    eng.scores[key] = self._scores[s][j].copy()
-                    eng.warped[key] = self._warped[s][j]
-                    if self._fixed[s][j] is not None:
-                        eng.fixed[key] = self._fixed[s][j]
-        positions = np.concatenate([pre.samples, np.asarray(extra, np.float64).reshape(-1, 2)])
-        eng.add(pre.filtered, positions, len(extra))
-        bar.step(stage="describe and mesh")
-        base = len(pre.samples)
-        for o in range(new):
-            rows = [base + k for k, (oo, _) in enumerate(links) if oo == o]
-            cols = [q for oo, q in links if oo == o]
-            if rows:
-                eng.set_fixed(new, o, rows, cols)
-                eng.set_fixed(o, new, cols, rows)
-        eng.run(pairs, bar)
-        bar.close()
-        self.images.append(img)
-        self.names.append(f"sketch_{new}")
-        self.filtered.append(pre.filtered)
-        self.centerlines.append(pre.centerline)
-        self.samples.append(positions.astype(np.float32))
-        self.is_junction.append(np.r_[pre.is_junction, np.zeros(len(extra), bool)])
-        self.is_user.append(np.arange(len(positions)) >= base)
-        self.meshes.append(eng.meshes[new])
-        self._target = eng.grid(eng.target)
-        self._scores = eng.grid(eng.scores)
-        self._cost = eng.grid(eng.cost)
-        self._fixed = eng.grid(eng.fixed)
-        self._warped = eng.grid(eng.warped)
-        self.history.append({"added": new, **eng.history[-1]})
-        self._design = None
-        self._renderer = None
+        Raises
+        ------
+        InputError
+            A bad image, or correspondences that do not involve the new sketch.
+        RegistrationError
+            The drawing has too few samples to mesh; the space is unchanged.
+
+        References
+        ----------
+        .. [1] Arora et al., SketchSoup, 2017, section 6 ("oversketch it ... to
+           initiate the next design iteration with an augmented design
+           space") and section 3.5.
+        """
+        engine = Engine.from_space(self)
+        new = engine.add_sketch(image, correspondences, progress=progress)
+        grown = engine.to_space(type(self))
+        # The old sketches' meshes did not change: their interpolators stay valid.
+        interp = self._interp
+        vars(self).update(vars(grown))
+        self._interp = interp
         return new
 
     # -- persistence ---------------------------------------------------------------------------
@@ -389,7 +379,7 @@ class SketchSpace:
         arrays = {
             "format": np.array(FORMAT),
             "version": np.array(VERSION),
-            "params": np.array(json.dumps(self.params)),
+            "params": np.array(json.dumps(self.params.to_dict())),
             "history": np.array(json.dumps(self.history)),
             "names": np.array(self.names),
             "images": np.stack(self.images),
@@ -457,7 +447,7 @@ class SketchSpace:
             for s in range(n):
                 v = data[f"mesh_vertices_{s}"]
                 t = data[f"mesh_triangles_{s}"]
-                meshes.append(Mesh(v, t, int(data[f"mesh_n_samples_{s}"]), _frames(v, t), (h, w)))
+                meshes.append(Mesh.from_triangles(v, t, int(data[f"mesh_n_samples_{s}"]), (h, w)))
             grid = [[None] * n for _ in range(n)]
 
             def pair_arrays(prefix):
@@ -490,7 +480,7 @@ class SketchSpace:
                 scores=pair_arrays("scores"),
                 cost=pair_arrays("cost"),
                 warped=pair_arrays("warped"),
-                params=json.loads(str(data["params"])),
+                params=RegistrationParams.from_saved(json.loads(str(data["params"]))),
                 history=json.loads(str(data["history"])),
             )
             design = {k[len("design_") :]: v for k, v in data.items() if k.startswith("design_")}
@@ -501,3 +491,5 @@ class SketchSpace:
             raise FormatError(
                 f"sketch space file '{path}' is missing {exc}: it is damaged"
             ) from None
+        except FormatError as exc:
+            raise FormatError(f"sketch space file '{path}': {exc}") from None

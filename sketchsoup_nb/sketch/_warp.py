@@ -7,6 +7,14 @@ correspondence constraints on matched samples (eq. 3) and, for every
 triangle, the distance of its warped shape from a similarity of its rest
 shape (eq. 4). All terms are linear in the warped vertex positions, so one
 sparse least-squares solve gives the warp.
+
+References
+----------
+.. [1] R. Arora, I. Darolia, V. P. Namboodiri, K. Singh, A. Bousseau,
+   "SketchSoup: Exploratory Ideation using Design Sketches", Computer
+   Graphics Forum 36(8), 2017, section 3.4, eqs. (2)-(4).
+.. [2] F. Liu, M. Gleicher, H. Jin, A. Agarwala, "Content-Preserving Warps
+   for 3D Video Stabilization", SIGGRAPH 2009 ([LGJA09] in [1]).
 """
 
 from dataclasses import dataclass
@@ -39,6 +47,12 @@ class Mesh:
         For each triangle and each of its three vertex orders, the
         coordinates (a, b) of the third vertex in the frame of the first
         two (eq. 4).
+    shape : (H, W)
+        The canvas.
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, section 3.4, eq. (4).
     """
 
     vertices: np.ndarray
@@ -46,6 +60,21 @@ class Mesh:
     n_samples: int
     frames: np.ndarray
     shape: tuple
+
+    @classmethod
+    def from_triangles(cls, vertices, triangles, n_samples, shape):
+        """A mesh of given vertices and triangles, with its frames computed.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> v, t = np.array([[0.0, 0.0], [2.0, 0.0], [0.0, 1.0]]), np.array([[0, 1, 2]])
+        >>> Mesh.from_triangles(v, t, 3, (4, 4)).frames[0, 0].tolist()
+        [0.0, 0.5]
+        """
+        vertices = np.asarray(vertices, np.float64)
+        triangles = np.asarray(triangles, np.int64)
+        return cls(vertices, triangles, int(n_samples), _frames(vertices, triangles), tuple(shape))
 
 
 def build_mesh(samples, shape, *, grid=None):
@@ -60,6 +89,28 @@ def build_mesh(samples, shape, *, grid=None):
     grid : float, optional
         Spacing of the free grid vertices (default: 1/12 of the longer side);
         grid vertices closer than half a spacing to a sample are dropped.
+
+    Returns
+    -------
+    Mesh
+        Delaunay triangles of the samples (first) and the grid vertices,
+        zero-area ones dropped.
+
+    Raises
+    ------
+    RegistrationError
+        Fewer than 3 samples, or samples that cannot be triangulated.
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, section 3.4 ("embed the point
+       samples of the first sketch into a triangular warping mesh").
+
+    Examples
+    --------
+    >>> mesh = build_mesh([(10, 10), (50, 12), (30, 40)], (60, 60))
+    >>> mesh.n_samples, mesh.vertices[:3].tolist()
+    (3, [[10.0, 10.0], [50.0, 12.0], [30.0, 40.0]])
     """
     samples = np.asarray(samples, np.float64)
     h, w = shape
@@ -86,7 +137,7 @@ def build_mesh(samples, shape, *, grid=None):
         p[:, 2, 0] - p[:, 0, 0]
     )
     triangles = triangles[np.abs(area2) > 1e-9]
-    return Mesh(vertices, triangles, len(samples), _frames(vertices, triangles), (h, w))
+    return Mesh.from_triangles(vertices, triangles, len(samples), (h, w))
 
 
 def _rot90(v):
@@ -155,6 +206,28 @@ class MeshWarper:
     The triangle-shape part of the normal equations depends only on the
     mesh, so it is built once per sketch and reused for every partner
     sketch and iteration.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    w_c, w_s : float
+        Weights of the correspondence and triangle-shape terms (eq. 2;
+        paper: 5 and 6).
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, section 3.4, eqs. (2)-(4).
+
+    Examples
+    --------
+    A warp pinned to a translation of every vertex is that translation:
+
+    >>> import numpy as np
+    >>> mesh = build_mesh([(10, 10), (50, 12), (30, 40), (20, 30)], (60, 60))
+    >>> ids = np.arange(len(mesh.vertices))
+    >>> moved = MeshWarper(mesh).solve(ids, mesh.vertices + (3, -2), np.ones(len(ids)))
+    >>> bool(np.allclose(moved, mesh.vertices + (3, -2), atol=1e-4))
+    True
     """
 
     def __init__(self, mesh, *, w_c=5.0, w_s=6.0):
@@ -170,7 +243,7 @@ class MeshWarper:
         self._base = (self._shape_normal + self._gauge).tocsr()
         self._rest = np.concatenate([mesh.vertices[:, 0], mesh.vertices[:, 1]])
 
-    def solve(self, vertex_ids, targets, weights, lines=None, extra=None):
+    def solve(self, vertex_ids, targets, weights, *, extra=None):
         """Warped vertex positions for constraints ``vertex -> target``.
 
         Parameters
@@ -183,12 +256,6 @@ class MeshWarper:
         weights : (C,)
             Per-constraint weights (consistency score, or normalised matching
             confidence for low-quality matches).
-
-        lines : tuple (ids, points, normals, weights), optional
-            Point-to-line constraints: vertex ``ids[k]`` should lie on the
-            line through ``points[k]`` with unit normal ``normals[k]``
-            (a stroke's tangent line), i.e. minimise
-            ``w (n . (v' - c))^2``. Used to refine onto centre lines.
         extra : tuple (M, b), optional
             A further quadratic term ``x^T M x - 2 b^T x`` over the unknowns
             ``[x_0..x_V-1, y_0..y_V-1]`` (the linearised image term of
@@ -197,6 +264,15 @@ class MeshWarper:
         Returns
         -------
         float64 (V, 2)
+
+        Raises
+        ------
+        RegistrationError
+            The solve gave a non-finite result.
+
+        References
+        ----------
+        .. [1] Arora et al., SketchSoup, 2017, section 3.4, eqs. (2)-(4).
         """
         nv = len(self.mesh.vertices)
         ids = np.asarray(vertex_ids, np.int64)
@@ -209,18 +285,6 @@ class MeshWarper:
         np.add.at(rhs, ids, wgt * t[:, 0])
         np.add.at(rhs, ids + nv, wgt * t[:, 1])
         a = self._base
-        if lines is not None:
-            lid, lpt, lnrm, lw = (np.asarray(v) for v in lines)
-            lid = lid.astype(np.int64)
-            lw = self.w_c * lw.astype(np.float64)
-            nx, ny = lnrm[:, 0], lnrm[:, 1]
-            off = lw * (nx * lpt[:, 0] + ny * lpt[:, 1])
-            rows = np.concatenate([lid, lid, lid + nv, lid + nv])
-            cols = np.concatenate([lid, lid + nv, lid, lid + nv])
-            vals = np.concatenate([lw * nx * nx, lw * nx * ny, lw * nx * ny, lw * ny * ny])
-            a = a + sp.csr_matrix((vals, (rows, cols)), shape=(2 * nv, 2 * nv))
-            np.add.at(rhs, lid, off * nx)
-            np.add.at(rhs, lid + nv, off * ny)
         if extra is not None:
             a = a + extra[0]
             rhs = rhs + extra[1]
@@ -234,8 +298,12 @@ class MeshWarper:
         return np.stack([x[:nv], x[nv:]], 1)
 
     def energy(self, warped, vertex_ids=(), targets=(), weights=()):
-        """``w_c E_c + w_s E_s`` (eq. 2) of a warped vertex set."""
-        nv = len(self.mesh.vertices)
+        """``w_c E_c + w_s E_s`` (eq. 2) of a warped vertex set.
+
+        References
+        ----------
+        .. [1] Arora et al., SketchSoup, 2017, section 3.4, eqs. (2)-(4).
+        """
         x = np.concatenate([warped[:, 0], warped[:, 1]])
         e_s = float(x @ (self._shape_normal @ x))
         ids = np.asarray(vertex_ids, np.int64)
@@ -243,7 +311,6 @@ class MeshWarper:
         if len(ids):
             d = warped[ids] - np.asarray(targets, np.float64)
             e_c = float(self.w_c * (np.asarray(weights) * (d**2).sum(1)).sum())
-        del nv
         return e_c + e_s
 
 
@@ -254,6 +321,22 @@ class DenseInterpolator:
     every pixel as a weighted sum of vertex displacements: piecewise linear
     inside each triangle, and smooth across the canvas because the free grid
     vertices follow the shape-preserving energy.
+
+    Parameters
+    ----------
+    mesh : Mesh
+
+    Attributes
+    ----------
+    vertex_index : int32 (H * W, 3)
+        The vertices of the triangle under each pixel (row-major).
+    weights : float32 (H * W, 3)
+        The pixel's barycentric coordinates in that triangle.
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, sections 3.4 and 4.1 (the dense
+       warp W_ij of every pixel).
     """
 
     def __init__(self, mesh):
@@ -311,20 +394,29 @@ class DenseInterpolator:
         self.rest = mesh.vertices
 
     def field(self, warped):
-        """float32 (H, W, 2) displacement for warped vertex positions."""
+        """float32 (H, W, 2) displacement ``W(p) - p`` for warped vertex positions.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> mesh = build_mesh([(2, 2), (12, 3), (7, 12)], (16, 16))
+        >>> f = DenseInterpolator(mesh).field(mesh.vertices + (1.5, 0.0))
+        >>> f.shape, bool(np.allclose(f, (1.5, 0.0)))
+        ((16, 16, 2), True)
+        """
         disp = (np.asarray(warped) - self.rest).astype(np.float32)
         out = np.einsum("nk,nkc->nc", self.weights, disp[self.vertex_index])
         return out.reshape(self.shape[0], self.shape[1], 2)
 
 
-def _one_ring(triangles, n_vertices, width=None):
+def _one_ring(triangles, n_vertices):
     """(V, L) triangle ids around each vertex, padded with -1."""
     t = np.repeat(np.arange(len(triangles)), 3)
     vtx = triangles.ravel()
     order = np.argsort(vtx, kind="stable")
     vtx, t = vtx[order], t[order]
     counts = np.bincount(vtx, minlength=n_vertices)
-    width = width or int(counts.max())
+    width = int(counts.max())
     start = np.concatenate([[0], np.cumsum(counts)[:-1]])
     slot = np.arange(len(vtx)) - start[vtx]
     out = np.full((n_vertices, width), -1, np.int64)

@@ -400,9 +400,9 @@ class CorrespondencePicker(widgets.VBox):
 
     def set_correspondences(self, correspondences, *, undoable=True):
         """Replace every correspondence (a dict like :attr:`correspondences`, or a JSON path)."""
-        from ..sketch._register import _check_correspondences
+        from ..sketch import check_correspondences
 
-        checked = _check_correspondences(correspondences, len(self.sketches), self.shape)
+        checked = check_correspondences(correspondences, len(self.sketches), self.shape)
         points = {}
         for (i, j), rows in checked.items():
             key = (min(i, j), max(i, j))
