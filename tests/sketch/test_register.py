@@ -1,21 +1,22 @@
+"""register(): the match-warp registration of a set of sketches (paper section 3).
+
+The parts are tested beside their modules (test_preprocess, test_match,
+test_cycles, test_warp, test_refine), the engine and its parameters in
+test_engine, the resulting space in test_space.
+"""
+
 import cv2
 import numpy as np
 import pytest
 
 import sketchsoup_nb as ss
-from sketchsoup_nb.errors import FormatError, InputError, RegistrationError
-from sketchsoup_nb.sketch import SketchSpace, register
-from sketchsoup_nb.sketch._cycles import all_confirmations, improve, scores_from
+from sketchsoup_nb.errors import InputError, RegistrationError
+from sketchsoup_nb.sketch import register
 
 
 @pytest.fixture(scope="module")
 def views():
     return ss.datasets.synthetic_sketches("car", views=3, seed=4, size=192).images
-
-
-@pytest.fixture(scope="module")
-def space(views):
-    return register(views)
 
 
 def _ink(img):
@@ -47,78 +48,6 @@ def test_similarity_transform_is_recovered(views):
     assert np.median(err) < 1.0
 
 
-def test_mesh_warp_reproduces_a_similarity_exactly():
-    from sketchsoup_nb.sketch import MeshWarper, build_mesh
-
-    rng = np.random.default_rng(0)
-    pts = rng.uniform(20, 180, size=(60, 2))
-    mesh = build_mesh(pts, (200, 200))
-    warper = MeshWarper(mesh)
-    theta, s, t = 0.3, 1.2, np.array([5.0, -7.0])
-    rot = s * np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
-    target = mesh.vertices @ rot.T + t
-    ids = np.arange(len(pts))
-    warped = warper.solve(ids, target[ids], np.ones(len(ids)))
-    np.testing.assert_allclose(warped, target, atol=1e-3)
-    # eq. 4 is zero for a similarity: only the (tiny) gauge term is left.
-    assert warper.energy(target) < 1e-8
-
-
-def _brute_force_scores(positions, target, eps):
-    n = len(positions)
-    out = {}
-    for i in range(n):
-        for j in range(n):
-            if i == j:
-                continue
-            s = np.zeros(len(positions[i]), np.int64)
-            for p, q in enumerate(target[i][j]):
-                if q < 0:
-                    continue
-                t_ij = positions[j][q] - positions[i][p]
-                for k in range(n):
-                    r = target[i][k][p] if k not in (i, j) else -1
-                    if r < 0 or target[k][j][r] < 0:
-                        continue
-                    t_ik = positions[k][r] - positions[i][p]
-                    t_kj = positions[j][target[k][j][r]] - positions[k][r]
-                    if np.linalg.norm(t_ij - (t_ik + t_kj)) < eps:
-                        s[p] += 1
-            out[(i, j)] = s
-    return out
-
-
-@pytest.mark.parametrize("seed", range(4))
-def test_cycle_scores_match_brute_force(seed):
-    rng = np.random.default_rng(seed)
-    n, k = 5, 12
-    base = rng.uniform(0, 50, size=(k, 2))
-    positions = [base + rng.normal(0, 0.5, size=(k, 2)) for _ in range(n)]
-    target = [[None] * n for _ in range(n)]
-    for i in range(n):
-        for j in range(n):
-            if i != j:
-                t = np.arange(k)
-                flip = rng.random(k) < 0.3
-                t[flip] = rng.integers(0, k, flip.sum())
-                t[rng.random(k) < 0.1] = -1
-                target[i][j] = t
-    eps = 2.0
-    masks = all_confirmations(positions, target, eps)
-    scores = scores_from(masks, None, n)
-    brute = _brute_force_scores(positions, target, eps)
-    for (i, j), s in brute.items():
-        np.testing.assert_array_equal(scores[i][j], s)
-    new, replaced = improve(positions, target, masks, scores)
-    assert replaced > 0
-    # Improvement only ever raises the number of confirmed matches.
-    masks2 = all_confirmations(positions, new, eps)
-    scores2 = scores_from(masks2, None, n)
-    assert sum(s.sum() for row in scores2 for s in row if s is not None) >= sum(
-        s.sum() for row in scores for s in row if s is not None
-    )
-
-
 def test_user_correspondences_are_kept_exactly(views):
     corr = {
         (0, 1): [(60.0, 80.0, 64.5, 81.25), (120.0, 100.0, 118.0, 97.0), (90, 140, 95, 141)],
@@ -141,60 +70,6 @@ def test_user_correspondences_are_kept_exactly(views):
     p, q, score = sp.matches(1, 2)
     k = np.flatnonzero(np.hypot(p[:, 0] - 64.5, p[:, 1] - 81.25) < 1e-3)
     assert len(k) == 1 and np.allclose(q[k[0]], (70.0, 84.0), atol=1e-3)
-
-
-def test_save_load_round_trip_is_bit_exact(space, tmp_path):
-    path = tmp_path / "space.npz"
-    space.save(path)
-    back = SketchSpace.load(path)
-    assert back.n == space.n and back.names == space.names and back.params == space.params
-    for i in range(space.n):
-        np.testing.assert_array_equal(back.images[i], space.images[i])
-        np.testing.assert_array_equal(back.centerlines[i], space.centerlines[i])
-        np.testing.assert_array_equal(back.samples[i], space.samples[i])
-        for j in range(space.n):
-            if i != j:
-                for a, b in zip(back.matches(i, j), space.matches(i, j), strict=True):
-                    np.testing.assert_array_equal(a, b)
-                np.testing.assert_array_equal(back.warp_field(i, j), space.warp_field(i, j))
-
-
-def test_load_rejects_truncated_foreign_and_other_versions(space, tmp_path):
-    path = tmp_path / "space.npz"
-    space.save(path)
-    data = path.read_bytes()
-    (tmp_path / "cut.npz").write_bytes(data[: len(data) // 2])
-    with pytest.raises(FormatError, match="cut.npz"):
-        SketchSpace.load(tmp_path / "cut.npz")
-    np.savez(tmp_path / "other.npz", a=np.zeros(3))
-    with pytest.raises(FormatError, match="not a sketchsoup_nb"):
-        SketchSpace.load(tmp_path / "other.npz")
-    with np.load(path) as z:
-        arrays = {k: z[k] for k in z.files}
-    arrays["version"] = np.array(99)
-    np.savez(tmp_path / "v99.npz", **arrays)
-    with pytest.raises(FormatError, match="version 99"):
-        SketchSpace.load(tmp_path / "v99.npz")
-    with pytest.raises(InputError):
-        SketchSpace.load(tmp_path / "missing.npz")
-
-
-def test_matches_and_fields_are_sane(space):
-    h, w = space.shape
-    for i in range(space.n):
-        for j in range(space.n):
-            if i == j:
-                continue
-            p, q, score = space.matches(i, j)
-            assert len(p) > 20 and p.dtype == np.float32
-            assert (score >= 0).all() and (score <= space.n - 2).all()
-            f = space.warp_field(i, j)
-            assert f.shape == (h, w, 2) and f.dtype == np.float32
-            assert np.isfinite(f).all()
-    with pytest.raises(InputError):
-        space.warp_field(0, 0)
-    with pytest.raises(InputError):
-        space.matches(0, 7)
 
 
 # -- bad input ------------------------------------------------------------------------------
