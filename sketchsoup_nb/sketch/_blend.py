@@ -7,6 +7,16 @@ is summed, inverted by a few fixed-point steps at low resolution, upsampled
 to a backward map, and applied to the sketch and to its confidence map with
 one ``cv2.remap`` each; the warped sketches are blended with the two-sigmoid
 alpha of section 4.2 and the blend's contrast is normalised.
+
+References
+----------
+.. [1] R. Arora, I. Darolia, V. P. Namboodiri, K. Singh, A. Bousseau,
+   "SketchSoup: Exploratory Ideation using Design Sketches", Computer
+   Graphics Forum 36(8), 2017, sections 4.1 (the generalised warp
+   W^_i(p) = sum_j c_j W_ij(p)) and 4.2 (S = sum_i alpha_i (W^_i . S_i), the
+   confidence conf(p) and the two-sigmoid alpha_i(p, c_i, k)).
+.. [2] S. Lee, G. Wolberg, S. Y. Shin, "Polymorph: Morphing Among Multiple
+   Images", IEEE CG&A 18(1), 1998 ([LWS98] in [1]).
 """
 
 import cv2
@@ -41,6 +51,17 @@ def blend_constants(a):
 
     Chosen so that alpha(0) = 0 (second branch), alpha(1) = 1 (first branch)
     and both branches give 2/3 at c = 2/3.
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, section 4.2 (the equation of
+       alpha_i and the conditions on m_1, n_1, m_2, n_2).
+
+    Examples
+    --------
+    >>> m1, n1, m2, n2 = blend_constants(3.0)
+    >>> round(float(m2 * expit(3.0 * (0 - PIVOT)) + n2), 12)
+    0.0
     """
     a = np.asarray(a, np.float64)
     s1 = expit(a * (1.0 - PIVOT))
@@ -63,6 +84,19 @@ def blend_alpha(c, a, is_max):
         a(p, k) = conf(p)^-k per pixel.
     is_max : bool
         Whether the sketch has the largest contribution (first branch).
+
+    Returns
+    -------
+    float64 array like ``a``
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, section 4.2 (alpha_i(p, c_i, k)).
+
+    Examples
+    --------
+    >>> [round(float(blend_alpha(c, 2.0, is_max=m)), 6) for c, m in ((0, False), (1, True))]
+    [0.0, 1.0]
     """
     a = np.clip(np.asarray(a, np.float64), *A_RANGE)
     m1, n1, m2, n2 = blend_constants(a)
@@ -90,6 +124,10 @@ class Renderer:
     (the inversion of its generalised warp and the transport of its alpha),
     one resize of its backward map and one full-resolution remap of its ink;
     then one weighted sum and a histogram for the contrast.
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, sections 4.1 and 4.2.
     """
 
     #: Steps of the alpha table in c (rows) and conf (columns).

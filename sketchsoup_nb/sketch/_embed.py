@@ -519,6 +519,10 @@ class DesignSpace:
         InputError
             If ``xs`` or ``ys`` is not numeric and finite, or they do not
             broadcast.
+
+        References
+        ----------
+        .. [1] Arora et al., SketchSoup, 2017, section 4.3.
         """
         arrays = []
         for value, name in ((xs, "xs"), (ys, "ys")):
@@ -597,6 +601,10 @@ class DesignSpace:
         Returns
         -------
         float
+
+        References
+        ----------
+        .. [1] Cox and Cox, Multidimensional Scaling, 2000.
         """
         i, j = np.triu_indices(len(self), k=1)
         d = self._distances[i, j]
