@@ -46,6 +46,8 @@ class SketchSpace:
         Pre-processing results (section 3.1).
     samples : list of float32 (K_i, 2)
         Point samples (x, y); user-clicked points are appended last.
+    is_junction, is_user : lists of bool (K_i,)
+        Which samples are Harris junctions, and which are user points.
     meshes : list of Mesh
         The warping mesh of each sketch (samples first, then free grid
         vertices covering the canvas).
@@ -53,6 +55,10 @@ class SketchSpace:
         The registration parameters; :meth:`add_sketch` uses them too.
     history : list of dict
         Per-iteration statistics (mean score, matched fraction, replaced).
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, sections 3, 4 and 6.
     """
 
     def __init__(
@@ -88,6 +94,8 @@ class SketchSpace:
         self._warped = warped
         n = len(images)
         self._fixed = fixed or [[None] * n for _ in range(n)]
+        if not isinstance(params, RegistrationParams):
+            raise InputError(f"params must be a RegistrationParams, got {type(params).__name__}")
         self.params = params
         self.history = history
         self._interp = {}

@@ -191,12 +191,9 @@ def _shape_rows(mesh):
             cols.append(cc)
             vals.append(np.broadcast_to(vv, rr.shape))
         r += 2 * t
-    return (
-        sp.csr_matrix(
-            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-            shape=(r, 2 * nv),
-        ),
-        r,
+    return sp.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(r, 2 * nv),
     )
 
 
@@ -234,7 +231,7 @@ class MeshWarper:
         self.mesh = mesh
         self.w_c = float(w_c)
         self.w_s = float(w_s)
-        s, _ = _shape_rows(mesh)
+        s = _shape_rows(mesh)
         nv = len(mesh.vertices)
         self._shape_normal = (self.w_s * (s.T @ s)).tocsr()
         self._gauge = GAUGE_WEIGHT * sp.identity(2 * nv, format="csr")

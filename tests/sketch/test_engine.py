@@ -73,6 +73,13 @@ def test_defaults_are_registers_old_defaults():
     assert RegistrationParams.names() == tuple(OLD_DEFAULTS)
 
 
+def test_register_documents_every_parameter_with_its_default():
+    doc = " ".join(register.__doc__.split())
+    for name, value in OLD_DEFAULTS.items():
+        value = tuple(value) if isinstance(value, list) else value
+        assert f"{name}={value!r}" in doc
+
+
 def test_params_are_frozen_and_normalised():
     p = RegistrationParams(cell=12, refine_sigmas=[8, 4], prealign=np.bool_(False))
     assert p.cell == 12.0 and isinstance(p.cell, float)
@@ -95,6 +102,8 @@ def test_params_are_frozen_and_normalised():
         ({"cell": 0.5}, "cell must be between"),
         ({"image_weight": float("nan")}, "image_weight must be finite"),
         ({"outlier_cost": "high"}, "outlier_cost must be a number"),
+        ({"refine_relax": 0.0}, "refine_relax must be >="),
+        ({"refine_damping": -0.1}, "refine_damping must be >= 0"),
         ({"prealign": "yes"}, "prealign must be True or False"),
         ({"refine_sigmas": 4.0}, "refine_sigmas must be a sequence"),
         ({"refine_sigmas": (4.0, -1.0)}, r"refine_sigmas\[1\]"),
