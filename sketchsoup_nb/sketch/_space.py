@@ -19,6 +19,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .._images import to_uint8
 from .._validate import check_int, check_weights
 from ..errors import FormatError, InputError
 from ._blend import PNG_PARAMS, Renderer
@@ -326,7 +327,7 @@ class SketchSpace:
     def tour(self, steps=12, *, k=2.0):
         """Frames (uint8 H x W) of :meth:`tour_path`, generated one at a time."""
         for xy in self.tour_path(steps):
-            yield (self.render(self.weights_at(xy), k=k) * 255.0 + 0.5).astype(np.uint8)
+            yield to_uint8(self.render(self.weights_at(xy), k=k))
 
     # -- iterating on the design (section 6) ---------------------------------------------------
 
