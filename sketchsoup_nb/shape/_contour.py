@@ -243,21 +243,32 @@ def _trace(component, holes):
     loops = [c[:, 0, :].astype(np.float64) - 1.0 for c in found if len(c) >= 3]
     if not loops:
         raise InputError("the object is a single pixel or a line: it has no outline to sample")
-    areas = [_signed_area(loop) for loop in loops]
+    areas = [signed_area(loop) for loop in loops]
     outer = int(np.argmax(np.abs(areas)))
     ordered = [loops[outer]] + [loops[i] for i in range(len(loops)) if i != outer]
     out = []
     for k, loop in enumerate(ordered):
         # Interior on the left on screen: negative shoelace area for the outer
         # loop, positive for holes (the hole's outside is the object).
-        area = _signed_area(loop)
+        area = signed_area(loop)
         if (k == 0 and area > 0) or (k > 0 and area < 0):
             loop = loop[::-1]
         out.append(loop)
     return out
 
 
-def _signed_area(xy):
+def signed_area(xy):
+    """Shoelace area of a closed polygon; positive when its points run counter-clockwise.
+
+    Counter-clockwise in x-right, y-up axes; in image axes (y down) a positive
+    area runs clockwise on screen.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> signed_area(np.array([[0, 0], [2, 0], [2, 1], [0, 1]], float))
+    2.0
+    """
     x, y = xy[:, 0], xy[:, 1]
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 

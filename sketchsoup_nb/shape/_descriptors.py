@@ -21,7 +21,7 @@ from scipy.sparse.csgraph import shortest_path
 from .._validate import check_choice, check_finite, check_int, check_number
 from ..errors import InputError
 from . import _kernels
-from ._contour import _signed_area, foreground_mask
+from ._contour import foreground_mask, signed_area
 
 __all__ = [
     "LOG_BASE",
@@ -240,7 +240,7 @@ def descriptor(
     if not isinstance(soft, bool | np.bool_):
         raise InputError(f"soft must be True or False, got {soft!r}")
     xy = _check_contour(contour)
-    if _signed_area(xy) > 0:
+    if signed_area(xy) > 0:
         xy = np.ascontiguousarray(xy[::-1])
     tangents = tangent_angles(xy)
     if kind == "idsc":
@@ -350,7 +350,7 @@ def _check_contour(contour):
     if xy.shape[0] < 3:
         raise InputError(f"contour has {xy.shape[0]} points; at least 3 are needed")
     check_finite(xy, "contour")
-    if np.ptp(xy, axis=0).min() <= 0 or abs(_signed_area(xy)) <= 0:
+    if np.ptp(xy, axis=0).min() <= 0 or abs(signed_area(xy)) <= 0:
         raise InputError("contour is degenerate: its points lie on a line or on one point")
     return xy
 
