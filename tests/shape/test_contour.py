@@ -3,7 +3,7 @@ import pytest
 
 from sketchsoup_nb.errors import InputError
 from sketchsoup_nb.shape import contour, foreground_mask
-from sketchsoup_nb.shape._contour import _signed_area
+from sketchsoup_nb.shape._contour import signed_area
 
 
 def _rect(h=80, w=100, box=(20, 60, 15, 85)):
@@ -19,7 +19,7 @@ def test_contour_shape_orientation_spacing(M, dtype):
     image = (mask * (255 if dtype == np.uint8 else 1)).astype(dtype)
     xy = contour(image, M)
     assert xy.shape == (M, 2) and xy.dtype == np.float64
-    assert _signed_area(xy) < 0  # counter-clockwise on screen
+    assert signed_area(xy) < 0  # counter-clockwise on screen
     step = np.linalg.norm(np.diff(xy, axis=0, append=xy[:1]), axis=1)
     if M >= 50:
         assert step.std() < 0.1 * step.mean()  # evenly spaced (corners cut a little)
@@ -62,7 +62,7 @@ def test_largest_component_and_holes():
     assert outer[:, 0].min() > 10
     loops = contour(mask, holes=True)
     assert len(loops) == 2 and sum(len(x) for x in loops) == 100
-    assert _signed_area(loops[0]) < 0 < _signed_area(loops[1])
+    assert signed_area(loops[0]) < 0 < signed_area(loops[1])
 
 
 def test_real_mpeg7_file(shared):
@@ -70,7 +70,7 @@ def test_real_mpeg7_file(shared):
 
     image = read_image(shared("mpeg7_ce_shape1", "apple-1.png"), mode="grey")
     xy = contour(image)
-    assert xy.shape == (100, 2) and _signed_area(xy) < 0
+    assert xy.shape == (100, 2) and signed_area(xy) < 0
 
 
 @pytest.mark.parametrize(

@@ -3,7 +3,7 @@ import pytest
 
 from sketchsoup_nb.errors import InputError
 from sketchsoup_nb.shape import contour, descriptor, inner_distances, match
-from sketchsoup_nb.shape._contour import _signed_area
+from sketchsoup_nb.shape._contour import signed_area
 
 
 def _euclid(xy):
@@ -54,7 +54,7 @@ def test_inner_distance_goes_round_a_concavity(shapes):
 def test_clockwise_contour_is_reversed(shapes):
     xy = shapes.radial(30)
     d = descriptor(xy[::-1])
-    assert _signed_area(d.contour) < 0
+    assert signed_area(d.contour) < 0
     np.testing.assert_allclose(d.contour, xy)
 
 
