@@ -5,10 +5,13 @@ keeps every contour, descriptor, pairwise match and triplet energy in an
 SQLite cache; ``build_graph`` joins each image to its k nearest by IDSC
 distance; ``smooth_path``, ``smooth_tour`` and ``explore`` search the line
 graph L(G), whose edges are triplets weighed by their smoothness energy
-(eq. 7). The path functions also work on any graph with any triplet energy.
+(eq. 7). ``knn_graph`` and ``triplet_energies`` build G and those energies
+from any shapes, and the path functions work on any graph with any triplet
+energy.
 """
 
 from ._collection import Collection
+from ._graph import knn_graph, triplet_energies
 from ._paths import LineGraph, explore, line_graph, path_energy, smooth_path, smooth_tour
 from ._sequence import Sequence, trajectory_energy
 from ._smoothness import LAMBDA, smoothness_energy
@@ -20,9 +23,11 @@ __all__ = [
     "Sequence",
     "trajectory_energy",
     "explore",
+    "knn_graph",
     "line_graph",
     "path_energy",
     "smooth_path",
     "smooth_tour",
     "smoothness_energy",
+    "triplet_energies",
 ]

@@ -1,36 +1,57 @@
-"""The shape-similarity graph G: prefilter, exact IDSC on candidates, batched tasks.
+"""The shape-similarity graph G and its triplet energies, as plain functions.
 
-Section 5.1 of the smooth-sequences paper keeps the 10 nearest neighbours of
-every image by IDSC distance. All pairs would be quadratic, so a global
-descriptor of each shape (cheap, computed with its IDSC) and scikit-learn's
-``NearestNeighbors`` pick candidates, and only those pairs are matched
-exactly. The exact matches run as batches of pairs: in a joblib (loky)
-process pool on one machine, or as the same function on a Dask cluster.
+Section 5.1 of the smooth-sequences paper joins every image to its 10 nearest
+by IDSC distance. Matching all pairs would be quadratic, so a prefilter picks
+candidates first: a global descriptor of each shape (cheap, computed with its
+IDSC) and scikit-learn's ``NearestNeighbors`` take ``WIDE * candidates``
+neighbours per image, and a coarse IDSC match on every ``COARSE_STEP``-th
+contour point keeps the ``candidates`` nearest of those. Only the candidate
+pairs are matched exactly (:func:`knn_graph`). :func:`triplet_energies` then
+weighs each pair of edges that meet at an image by the smoothness of the
+triplet (eq. 7), for the line graph L(G).
+
+Both cut their work into batches for :mod:`sketchsoup_nb._parallel` (a joblib
+pool here, or a Dask cluster) and hand every finished batch to an
+``on_batch`` callback, so that a caller can commit it to a cache as it
+arrives; ``Collection`` does, with its SQLite store.
 """
 
-import math
-
+import networkx as nx
 import numpy as np
-from joblib import Parallel, delayed, effective_n_jobs
 
+from .._parallel import Runner, batch_size
+from .._validate import check_int
 from ..errors import InputError
-from ..shape import Descriptor, match
+from ..shape import OCCLUSION, Match, batch_distances, distances, full_correspondence, match
+from ._smoothness import LAMBDA, middle_energies
 
 __all__ = [
-    "global_descriptor",
+    "COARSE_STEP",
+    "PREFILTER",
+    "WIDE",
     "candidate_pairs",
+    "check_knn",
     "coarse_rerank",
-    "match_batch",
-    "run_batches",
+    "global_descriptor",
+    "knn_graph",
+    "lookup_energies",
+    "prefilter",
+    "prefilter_recall",
+    "triplet_energies",
 ]
 
 #: The coarse re-ranking keeps every COARSE_STEP-th histogram of a contour.
 COARSE_STEP = 3
 #: Global-descriptor neighbours per kept candidate that the coarse pass ranks.
 WIDE = 4
+#: What the prefilter is, for the cache keys of built graphs: a graph built
+#: with another prefilter is another graph.
+PREFILTER = ("coarse", WIDE, COARSE_STEP)
 
 #: Harmonics of the centroid-distance profile kept in the global descriptor.
 _HARMONICS = 12
+#: Relative weights of the three blocks of :func:`global_descriptor`.
+BLOCK_WEIGHTS = (1.0, 1.0, 0.5)
 
 
 def global_descriptor(desc):
@@ -59,10 +80,6 @@ def global_descriptor(desc):
     moments = np.array([ev[0] / ev[1], np.sqrt(ev[0] / ev[1])])
     blocks = [mean_hist, spectrum, moments]
     return np.concatenate([b / max(np.linalg.norm(b), 1e-12) for b in blocks])
-
-
-#: Relative weights of the three blocks of :func:`global_descriptor`.
-BLOCK_WEIGHTS = (1.0, 1.0, 0.5)
 
 
 def _weighted(globals_, n_bins):
@@ -100,7 +117,13 @@ def candidate_pairs(globals_, n_bins, candidates):
     return neighbour_pairs(neighbours), neighbours
 
 
-def coarse_rerank(hists, wide, keep, occlusion, *, scale=1.0, n_jobs=-1):
+def _coarse_distances(coarse, pairs, occlusion):
+    out = np.empty(len(pairs))
+    batch_distances(coarse, coarse, pairs, np.float32(occlusion), False, out)
+    return out
+
+
+def coarse_rerank(hists, wide, keep, occlusion, *, n_jobs=-1):
     """Keep each image's ``keep`` nearest of its ``wide`` candidates by a coarse IDSC match.
 
     The coarse match is the same dynamic programming matching on every
@@ -114,16 +137,13 @@ def coarse_rerank(hists, wide, keep, occlusion, *, scale=1.0, n_jobs=-1):
     Parameters
     ----------
     hists : ndarray, (n, M, B)
-        Every image's IDSC histograms, or their counts with ``scale``.
+        Every image's IDSC histograms.
     wide : ndarray of int, (n, W)
         Candidate indices per image (nearest by global descriptor first).
     keep : int
         Candidates kept per image, <= W.
     occlusion : float
         Matching cost of an unmatched point.
-    scale : float
-        Multiplies ``hists`` (1 / (M - 1) for counts), applied to the kept
-        points only.
     n_jobs : int
         Threads (the kernel releases the GIL).
 
@@ -132,25 +152,20 @@ def coarse_rerank(hists, wide, keep, occlusion, *, scale=1.0, n_jobs=-1):
     ndarray of int64, (n, keep)
         The kept candidates per image, nearest by coarse distance first.
     """
-    from ..shape import _kernels
-
     n, w = wide.shape
     if keep >= w:
         return wide
-    coarse = np.ascontiguousarray(hists[:, ::COARSE_STEP], dtype=np.float32) * np.float32(scale)
+    coarse = np.ascontiguousarray(hists[:, ::COARSE_STEP], dtype=np.float32)
     rows = np.repeat(np.arange(n), w)
     lo, hi = np.minimum(rows, wide.ravel()), np.maximum(rows, wide.ravel())
     unique, inverse = np.unique(lo * n + hi, return_inverse=True)
     pairs = np.column_stack([unique // n, unique % n]).astype(np.int64)
     out = np.empty(len(pairs))
-    chunks = np.array_split(np.arange(len(pairs)), max(1, effective_n_jobs(n_jobs) * 4))
-
-    def run(idx):
-        part = np.empty(len(idx))
-        _kernels.batch_distances(coarse, coarse, pairs[idx], np.float32(occlusion), False, part)
-        out[idx] = part
-
-    Parallel(n_jobs=n_jobs, prefer="threads")(delayed(run)(c) for c in chunks if len(c))
+    with Runner(n_jobs, threads=True) as runner:
+        chunks = [c for c in np.array_split(np.arange(len(pairs)), runner.workers * 4) if len(c)]
+        tasks = [(coarse, pairs[c], occlusion) for c in chunks]
+        for t, part in runner.run(_coarse_distances, tasks):
+            out[chunks[t]] = part
     d = out[inverse.reshape(-1)].reshape(n, w)
     order = np.argsort(d, axis=1, kind="stable")[:, :keep]
     return np.take_along_axis(wide, order, axis=1)
@@ -166,109 +181,433 @@ def neighbour_pairs(neighbours):
     return np.unique(pairs, axis=0)
 
 
-def _descriptor(shape, m, kind, n_dist, n_theta, log_base):
-    return Descriptor(
-        kind=kind,
-        histograms=shape["counts"] / float(m - 1),
-        reflected=shape["reflected"] / float(m - 1),
-        contour=shape["contour"],
-        tangents=np.zeros(m),
-        mean_distance=shape["mean_distance"],
-        n_dist=n_dist,
-        n_theta=n_theta,
-        log_base=log_base,
-    )
+def check_knn(k, candidates, n):
+    """Check ``k`` and ``candidates`` for n images; return them (candidates' default filled in).
+
+    Raises
+    ------
+    InputError
+        k < 1 or k >= n; candidates < k.
+    """
+    k = check_int(k, "k", low=1)
+    if k >= n:
+        raise InputError(f"k={k} must be smaller than the number of images ({n}); lower k")
+    if candidates is None:
+        return k, max(5 * k, 50)
+    return k, check_int(candidates, "candidates", low=k)
 
 
-def match_batch(shapes, pairs, settings):
+def prefilter(descs, candidates, *, global_descriptors=None, occlusion=OCCLUSION, n_jobs=-1):
+    """The candidate pairs of :func:`knn_graph`: global-descriptor neighbours, coarsely re-ranked.
+
+    Parameters
+    ----------
+    descs : sequence of Descriptor
+        One per image, all with the same number of points and bins.
+    candidates : int
+        Candidates kept per image (at most n - 1 are).
+    global_descriptors : array-like, (n, G), optional
+        :func:`global_descriptor` of every shape, when already known.
+    occlusion : float
+        Matching cost of an unmatched point in the coarse match.
+    n_jobs : int
+        Threads of the coarse match.
+
+    Returns
+    -------
+    ndarray of int64, (P, 2)
+        Unique pairs i < j: every image with each of its kept candidates.
+    """
+    n = len(descs)
+    c = min(candidates, n - 1)
+    if global_descriptors is None:
+        global_descriptors = [global_descriptor(d) for d in descs]
+    n_bins = descs[0].histograms.shape[1]
+    _, wide = candidate_pairs(np.stack(global_descriptors), n_bins, min(n - 1, WIDE * c))
+    hists = np.stack([d.histograms for d in descs])
+    return neighbour_pairs(coarse_rerank(hists, wide, c, occlusion, n_jobs=n_jobs))
+
+
+def match_batch(descs, pairs, occlusion):
     """Match a batch of pairs: one task of the local pool or of a Dask worker.
 
     Parameters
     ----------
-    shapes : dict
-        {local index: shape row} for every shape the batch touches (contour
-        and uint8 histogram counts, as in the store); carrying only these
-        keeps a task small at any collection size.
+    descs : dict
+        {index: Descriptor} for every shape the batch touches; carrying only
+        these keeps a task small at any collection size.
     pairs : ndarray of int, (P, 2)
-        Local indices to match, a against b.
-    settings : dict
-        M, kind, n_dist, n_theta, log_base, occlusion.
+        Indices to match, a against b.
+    occlusion : float
 
     Returns
     -------
     list of (distance, pairs) per pair, the correspondence as (K, 2) uint16.
     """
-    m = settings["M"]
-    args = (settings["kind"], settings["n_dist"], settings["n_theta"], settings["log_base"])
-    descs = {k: _descriptor(s, m, *args) for k, s in shapes.items()}
     out = []
     for a, b in pairs:
-        r = match(descs[int(a)], descs[int(b)], occlusion=settings["occlusion"])
+        r = match(descs[int(a)], descs[int(b)], occlusion=occlusion)
         out.append((r.distance, r.pairs.astype(np.uint16)))
     return out
 
 
-def make_batches(pairs, size):
+def _make_batches(pairs, size):
     """Cut pairs (sorted by first index, so a batch touches few shapes) into batches."""
     order = np.lexsort((pairs[:, 1], pairs[:, 0]))
     pairs = pairs[order]
     return [pairs[s : s + size] for s in range(0, len(pairs), size)]
 
 
-def batch_size(total, workers, *, per_worker=8, low=16, high=2000):
-    """About ``per_worker`` batches per worker, within [low, high] pairs each."""
-    return int(min(high, max(low, math.ceil(total / (per_worker * max(1, workers))))))
+def _match_missing(descs, pairs, occlusion, on_batch, n_jobs, scheduler, progress):
+    """Yield ``((i, j), distance)`` of the exact match of every pair, a batch at a time."""
+    if len(pairs) == 0:
+        return
+    with Runner(n_jobs, scheduler) as runner:
+        batches = _make_batches(pairs, batch_size(len(pairs), runner.workers))
+        tasks = [({int(v): descs[int(v)] for v in np.unique(b)}, b, occlusion) for b in batches]
+        weights = [len(b) for b in batches]
+        # match_batch is looked up here, at run time, so that a test can slow it down.
+        for t, results in runner.run(
+            match_batch, tasks, weights=weights, progress=progress, stage="matching"
+        ):
+            rows = [
+                (int(i), int(j), d, p) for (i, j), (d, p) in zip(batches[t], results, strict=True)
+            ]
+            if on_batch is not None:
+                on_batch(rows)
+            for i, j, d, _ in rows:
+                yield (i, j), d
 
 
-def _client(scheduler):
-    try:
-        from dask.distributed import Client
-    except ImportError:
-        raise InputError(
-            "scheduler= needs dask.distributed: pip install 'sketchsoup_nb[dask]'"
-        ) from None
-    if isinstance(scheduler, Client):
-        return scheduler, False
-    if isinstance(scheduler, str):
-        return Client(scheduler, set_as_default=False), True
-    raise InputError(
-        f"scheduler must be a 'tcp://host:port' address or a dask.distributed.Client, "
-        f"got {type(scheduler).__name__}"
-    )
+def knn_graph(
+    descs,
+    *,
+    k=10,
+    candidates=None,
+    nodes=None,
+    global_descriptors=None,
+    occlusion=OCCLUSION,
+    order=None,
+    cached=None,
+    on_batch=None,
+    n_jobs=-1,
+    scheduler=None,
+    progress=None,
+):
+    """The k-nearest-neighbour graph of shapes by IDSC distance (paper section 5.1).
 
+    :func:`prefilter` picks each shape's ``candidates`` likeliest neighbours;
+    those pairs are matched exactly (dynamic programming, with
+    correspondences) unless ``cached`` already has them, in batches over a
+    joblib pool or a Dask cluster. An edge joins i and j when j is among the
+    k nearest candidates of i, or i among those of j.
 
-def run_batches(func, tasks, *, n_jobs=-1, scheduler=None):
-    """Run ``func(*task)`` for every task; yield (task index, result) as each finishes.
+    Parameters
+    ----------
+    descs : sequence of Descriptor
+        One per image, all with the same number of points and bins.
+    k : int
+        Neighbours per shape (paper: 10).
+    candidates : int, optional
+        Prefilter size per shape (default ``max(5 k, 50)``).
+    nodes : sequence, optional
+        The node of each shape (default its index). Equal distances are
+        ranked by node, then by index.
+    global_descriptors : array-like, (n, G), optional
+        :func:`global_descriptor` of every shape, when already known.
+    occlusion : float
+        Matching cost of an unmatched point (Ling and Jacobs: 0.6).
+    order : array-like of int, (n,), optional
+        Matching is not exactly symmetric: the pair {i, j} is matched with the
+        shape of smaller ``order`` first (default: index order), so that a
+        cache is always asked for, and given, the same orientation.
+    cached : mapping, optional
+        {(i, j): distance} of pairs matched before, oriented as above; they
+        are not matched again.
+    on_batch : callable, optional
+        Called with every finished batch, a list of ``(i, j, distance,
+        correspondence)``, the correspondence being the matched (index on i,
+        index on j) contour points as a (K, 2) uint16 array.
+    n_jobs : int
+        Local worker processes (joblib convention).
+    scheduler : str or dask.distributed.Client, optional
+        Run the matching batches on a Dask cluster instead.
+    progress : callable, tqdm or True, optional
 
-    ``scheduler`` None: in this process (n_jobs=1) or a joblib loky pool.
-    Otherwise a Dask address or Client: one Dask task per batch.
+    Returns
+    -------
+    networkx.Graph
+        Every edge has ``distance`` (the IDSC cost); ``graph.graph`` holds
+        ``k``, ``candidates`` and ``pairs`` (candidate pairs looked at).
+
+    Raises
+    ------
+    InputError
+        k < 1 or k >= the number of shapes; candidates < k.
+
+    References
+    ----------
+    .. [1] Smooth image sequences paper, section 5.1; Ling and Jacobs,
+       PAMI 2007, section 4 (the matching).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sketchsoup_nb.shape import descriptor
+    >>> t = np.linspace(0, 2 * np.pi, 30, endpoint=False)
+    >>> descs = [descriptor(np.column_stack([(9 + a) * np.cos(t), 9 * np.sin(t)]))
+    ...          for a in (0, 1, 2, 8)]
+    >>> g = knn_graph(descs, k=1, n_jobs=1)
+    >>> sorted(g.edges)
+    [(0, 1), (1, 2), (2, 3)]
     """
-    if not tasks:
-        return
-    if scheduler is not None:
-        client, own = _client(scheduler)
-        try:
-            from dask.distributed import as_completed
-
-            futures = [client.submit(func, *t, pure=False) for t in tasks]
-            index = {f.key: i for i, f in enumerate(futures)}
-            for f in as_completed(futures):
-                yield index[f.key], f.result()
-                f.release()
-        finally:
-            if own:
-                client.close()
-        return
-    workers = effective_n_jobs(n_jobs)
-    if workers == 1 or len(tasks) == 1:
-        for i, t in enumerate(tasks):
-            yield i, func(*t)
-        return
-    results = Parallel(n_jobs=workers, backend="loky", return_as="generator_unordered")(
-        delayed(_indexed)(func, i, t) for i, t in enumerate(tasks)
+    n = len(descs)
+    k, candidates = check_knn(k, candidates, n)
+    nodes = list(range(n)) if nodes is None else list(nodes)
+    if len(nodes) != n:
+        raise InputError(f"nodes has {len(nodes)} entries for {n} shapes")
+    pairs = prefilter(
+        descs,
+        candidates,
+        global_descriptors=global_descriptors,
+        occlusion=occlusion,
+        n_jobs=n_jobs,
     )
-    yield from results
+    rank = np.arange(n) if order is None else np.asarray(order)
+    swap = rank[pairs[:, 0]] > rank[pairs[:, 1]]
+    pairs[swap] = pairs[swap][:, ::-1]
+    cached = {} if cached is None else cached
+    dist = {}
+    missing = []
+    for i, j in pairs.tolist():
+        if (i, j) in cached:
+            dist[i, j] = cached[i, j]
+        else:
+            missing.append((i, j))
+    missing = np.array(missing, dtype=np.int64).reshape(-1, 2)
+    dist.update(_match_missing(descs, missing, occlusion, on_batch, n_jobs, scheduler, progress))
+    near = {i: [] for i in range(n)}
+    for (i, j), d in dist.items():
+        near[i].append((d, nodes[j], j))
+        near[j].append((d, nodes[i], i))
+    g = nx.Graph()
+    g.add_nodes_from(nodes)
+    for i, options in near.items():
+        for d, _, j in sorted(options)[:k]:
+            g.add_edge(nodes[i], nodes[j], distance=float(d))
+    g.graph.update(k=k, candidates=candidates, pairs=len(pairs))
+    return g
 
 
-def _indexed(func, i, task):
-    return i, func(*task)
+def prefilter_recall(
+    descs,
+    sample=20,
+    *,
+    k=10,
+    candidates=None,
+    global_descriptors=None,
+    occlusion=OCCLUSION,
+    seed=0,
+    n_jobs=-1,
+):
+    """Fraction of the true k nearest (exhaustive IDSC) that :func:`prefilter` keeps.
+
+    For ``sample`` random shapes, every other shape is matched (distances
+    only) and the true k nearest are compared with the pairs the prefilter
+    would pass to :func:`knn_graph` for that shape (its own candidates and
+    the shapes that have it as a candidate).
+
+    Returns
+    -------
+    float
+        Mean recall over the sample, in [0, 1].
+    """
+    n = len(descs)
+    k = check_int(k, "k", low=1, high=n - 1)
+    sample = check_int(sample, "sample", low=1)
+    _, candidates = check_knn(k, candidates, n)
+    pairs = prefilter(
+        descs,
+        candidates,
+        global_descriptors=global_descriptors,
+        occlusion=occlusion,
+        n_jobs=n_jobs,
+    )
+    linked = {i: set() for i in range(n)}
+    for i, j in pairs:
+        linked[int(i)].add(int(j))
+        linked[int(j)].add(int(i))
+    rng = np.random.default_rng(seed)
+    chosen = rng.choice(n, size=min(sample, n), replace=False)
+    query = np.array([(i, j) for i in chosen for j in range(n) if j != i], dtype=np.int64)
+    d = distances(descs, query, n_jobs=n_jobs, occlusion=occlusion)
+    d = d.reshape(len(chosen), n - 1)
+    hits = []
+    for row, i in enumerate(chosen):
+        others = query[row * (n - 1) : (row + 1) * (n - 1), 1]
+        true = others[np.argsort(d[row], kind="stable")[:k]]
+        hits.append(len(set(true.tolist()) & linked[int(i)]) / k)
+    return float(np.mean(hits))
+
+
+def _correspondence(contour_b, contour_n, pairs):
+    """For every contour point of b, its corresponding point on n (section 4.2's rule)."""
+    matched = np.zeros(len(contour_b), bool)
+    matched[pairs[:, 0]] = True
+    hit = np.zeros(len(contour_n), bool)
+    hit[pairs[:, 1]] = True
+    m = Match(
+        distance=0.0,
+        pairs=pairs,
+        unmatched=(np.flatnonzero(~matched), np.flatnonzero(~hit)),
+        mirror=False,
+        start=0,
+        contour_a=contour_b,
+        contour_b=contour_n,
+    )
+    return full_correspondence(m)
+
+
+def energy_batch(items, lam):
+    """Triplet energies of a batch of middle images (one task).
+
+    Parameters
+    ----------
+    items : list of (middle, middle contour, [(neighbour contour, pairs b -> n), ...])
+    lam : float
+
+    Returns
+    -------
+    list of (middle, energies in ``triu_indices`` order of the neighbours)
+    """
+    out = []
+    for key, middle, nbrs in items:
+        if len(nbrs) < 2:
+            out.append((key, np.empty(0)))
+            continue
+        corr = np.stack([_correspondence(middle, c, p) for c, p in nbrs])
+        out.append((key, middle_energies(corr, middle, lam)))
+    return out
+
+
+def triplet_energies(
+    graph,
+    contours,
+    correspondences,
+    *,
+    lam=LAMBDA,
+    nodes=None,
+    key=None,
+    on_batch=None,
+    n_jobs=-1,
+    progress=None,
+):
+    """The smoothness energy (eq. 7) of every triplet of a graph, by middle node.
+
+    A triplet (a, b, c) is a pair of edges a-b, b-c; for each middle b the
+    energies of all pairs of its neighbours are found at once, with every
+    contour point of b carried to each neighbour by the arc-length rule of
+    section 4.2, in batches over a joblib pool.
+
+    Parameters
+    ----------
+    graph : networkx.Graph
+    contours : mapping
+        {node: (M, 2) contour}.
+    correspondences : mapping
+        {(b, n): (K, 2) int array} for each middle b and neighbour n: matched
+        contour points as (index on b, index on n), in order along b (as
+        ``Match.pairs``).
+    lam : float
+        Weight of the second-order term (paper: 4).
+    nodes : iterable, optional
+        The middles to do (default every node with at least two neighbours).
+    key : callable, optional
+        Orders each middle's neighbours (default: their order in ``graph``).
+    on_batch : callable, optional
+        Called with every finished batch, a list of ``(b, neighbours,
+        energies)``, as in the result.
+    n_jobs : int
+        Worker processes (joblib convention).
+    progress : callable, tqdm or True, optional
+
+    Returns
+    -------
+    dict
+        {b: (neighbours, energies)}: the neighbours of b as a tuple sorted
+        by ``key``, and the (D (D - 1) / 2,) energies of the triplets
+        (neighbours[i], b, neighbours[j]) in ``numpy.triu_indices(D, 1)`` order.
+
+    References
+    ----------
+    .. [1] Smooth image sequences paper, section 4.2, eqs. (3)-(7), and 5.1.
+
+    Examples
+    --------
+    >>> import networkx as nx
+    >>> import numpy as np
+    >>> t = np.linspace(0, 2 * np.pi, 20, endpoint=False)
+    >>> ring = np.column_stack([np.cos(t), np.sin(t)])
+    >>> g = nx.path_graph(3)
+    >>> same = np.column_stack([np.arange(20), np.arange(20)])
+    >>> corr = {(b, n): same for b in g for n in g[b]}
+    >>> energies = triplet_energies(g, {v: 5 * ring for v in g}, corr, n_jobs=1)
+    >>> list(energies), energies[1][0], energies[1][1].round(9).tolist()
+    ([1], (0, 2), [0.0])
+    """
+    if key is None:
+        position = {v: i for i, v in enumerate(graph)}
+        key = position.__getitem__
+    if nodes is None:
+        nodes = [b for b in graph if len(graph[b]) >= 2]
+    neighbours = {b: tuple(sorted(graph[b], key=key)) for b in nodes}
+    items = [
+        (b, contours[b], [(contours[v], correspondences[b, v]) for v in nbrs])
+        for b, nbrs in neighbours.items()
+    ]
+    out = {}
+    with Runner(n_jobs) as runner:
+        size = batch_size(len(items), runner.workers, low=8, high=200)
+        tasks = [(items[s : s + size], lam) for s in range(0, len(items), size)]
+        weights = [len(t[0]) for t in tasks]
+        for _, results in runner.run(
+            energy_batch, tasks, weights=weights, progress=progress, stage="smoothness"
+        ):
+            rows = [(b, neighbours[b], e) for b, e in results]
+            if on_batch is not None:
+                on_batch(rows)
+            out.update((b, (nbrs, e)) for b, nbrs, e in rows)
+    return out
+
+
+def lookup_energies(graph, energies, triplets):
+    """The energies of triplets of node positions, from a :func:`triplet_energies` result.
+
+    Parameters
+    ----------
+    graph : networkx.Graph
+    energies : dict
+        {b: (neighbours, energies)} for every middle node of ``triplets``.
+    triplets : array-like of int, (T, 3)
+        (a, b, c) as positions in ``list(graph)``, b the middle (the
+        ``energy`` callback of :func:`~sketchsoup_nb.collection.line_graph`).
+
+    Returns
+    -------
+    ndarray of float64, (T,)
+    """
+    nodes = list(graph)
+    tri = np.asarray(triplets, dtype=np.int64).reshape(-1, 3)
+    out = np.empty(len(tri))
+    order = np.argsort(tri[:, 1], kind="stable")
+    bounds = np.flatnonzero(np.diff(tri[order, 1])) + 1
+    for grp in np.split(order, bounds) if len(tri) else []:
+        nbrs, flat = energies[nodes[tri[grp[0], 1]]]
+        local = {v: t for t, v in enumerate(nbrs)}
+        full = np.zeros((len(nbrs), len(nbrs)))
+        full[np.triu_indices(len(nbrs), 1)] = flat
+        full = full + full.T
+        out[grp] = full[
+            [local[nodes[a]] for a in tri[grp, 0]], [local[nodes[c]] for c in tri[grp, 2]]
+        ]
+    return out

@@ -19,24 +19,29 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from .. import io
 from .._progress import Progress
 from .._validate import check_array_image, check_choice, check_int, check_number
 from ..errors import InputError
-from ..shape import contour, descriptor, foreground_mask, match
-from ..shape._match import OCCLUSION
-from . import _align, _appearance, _morph, _wobble
+from ..shape import OCCLUSION, contour, descriptor, foreground_mask, match
+from . import _align, _appearance, _morph, _pictures, _wobble
 from ._smoothness import LAMBDA
 
-__all__ = ["Sequence", "Stage", "trajectory_energy"]
+__all__ = ["BINARY_SAMPLES", "CANVAS_MARGIN", "Sequence", "Stage", "trajectory_energy"]
 
 #: Default ``max_distance`` as a share of the largest possible IDSC distance
 #: (every point of both contours unmatched, 2 M x 0.6): random pairs of
 #: horses score 0.37-0.72 of it, random leaves 0.30-0.97.
 TOO_DIFFERENT = 0.75
 
-#: Order of the stages in figures.
-STAGES = ("raw", "aligned", "dewobbled", "colour")
+#: The aligned canvas is this much wider and taller than the aligned shapes'
+#: bounding box (plus 2 pixels): a 3 % margin on every side, so that no
+#: aligned outline touches the border.
+CANVAS_MARGIN = 1.06
+
+#: Whether the inputs are binary masks is decided on a strided sample of
+#: about this many rows and columns of each image, as cheap for a large image
+#: as for a small one.
+BINARY_SAMPLES = 128
 
 
 def trajectory_energy(p1, p2, p3, *, lam=None):
@@ -130,6 +135,13 @@ def _background(image, mask):
     if len(outside) == 0:
         return np.full(3, 255.0)
     return np.median(outside, axis=0).astype(np.float64)
+
+
+def _two_colours(img8):
+    """True when a strided sample of an RGB image holds at most two colours."""
+    step_y = max(1, img8.shape[0] // BINARY_SAMPLES)
+    step_x = max(1, img8.shape[1] // BINARY_SAMPLES)
+    return len(np.unique(img8[::step_y, ::step_x].reshape(-1, 3), axis=0)) <= 2
 
 
 def _raster(poly, shape):
@@ -307,17 +319,7 @@ class Sequence:
             where = f"images[{k}] ({names[k]!r})"
             arr = np.asarray(im)
             img8 = _to_rgb8(arr, where)
-            binary &= (
-                len(
-                    np.unique(
-                        img8[
-                            :: max(1, img8.shape[0] // 128), :: max(1, img8.shape[1] // 128)
-                        ].reshape(-1, 3),
-                        axis=0,
-                    )
-                )
-                <= 2
-            )
+            binary &= _two_colours(img8)
             if masks is None:
                 mask = foreground_mask(arr, name=where)
             else:
@@ -420,10 +422,11 @@ class Sequence:
         lo, hi = moved.reshape(-1, 2).min(0), moved.reshape(-1, 2).max(0)
         # The canvas grows to hold the aligned shapes rather than shrinking them,
         # so that energies of the stages are in the same pixels.
-        w, h = (int(v) for v in np.maximum([w, h], np.ceil(1.06 * (hi - lo)) + 2))
+        w, h = (int(v) for v in np.maximum([w, h], np.ceil(CANVAS_MARGIN * (hi - lo)) + 2))
         centre = 0.5 * (lo + hi)
-        fit = np.array([[1.0, 0.0, (w - 1) / 2 - centre[0]], [0.0, 1.0, (h - 1) / 2 - centre[1]]])
-        transforms = np.stack([_align._compose(fit, t) for t in transforms])
+        # Then a translation to the middle of the canvas: only the last column moves.
+        transforms = np.array(transforms, dtype=np.float64)
+        transforms[:, :, 2] += [(w - 1) / 2 - centre[0], (h - 1) / 2 - centre[1]]
         images, masks = [], []
         for k, t in enumerate(transforms):
             bg = tuple(float(v) for v in self.backgrounds[k])
@@ -673,51 +676,8 @@ class Sequence:
     # ---------------------------------------------------------------- figures
 
     def before_after_figure(self, *, columns=8, cell=160, contours=True):
-        """One row per stage (raw, aligned, de-wobbled, colour), like the paper's figures 5-7.
-
-        Parameters
-        ----------
-        columns : int
-            Images shown per row (evenly chosen, ends included).
-        cell : int
-            Side of each picture.
-        contours : bool
-            Draw each contour's points, coloured by their local smoothness
-            energy (eq. 5) from blue (smooth) to red, as the paper's figure 6.
-
-        Returns
-        -------
-        ndarray of uint8, (H, W, 3)
-        """
-        columns = check_int(columns, "columns", low=1)
-        n = len(self)
-        pick = np.unique(np.rint(np.linspace(0, n - 1, min(columns, n))).astype(int))
-        order = [s for s in STAGES if s in self.stages] + [
-            s for s in self.stages if s not in STAGES
-        ]
-        raw = self.stages[order[0]]
-        scale = 1.0
-        if n > 2:
-            e = (lambda a, b, c: ((a - 2 * b + c) ** 2).sum(-1))(*raw.triplets())
-            scale = float(np.percentile(e, 95)) or 1.0
-        cells, labels = [], []
-        for name in order:
-            st = self.stages[name]
-            local = np.zeros((n, st.contours.shape[1]))
-            if n > 2:
-                a, b, c = st.triplets()
-                local[1:-1] = ((a - 2 * b + c) ** 2).sum(-1)
-            for k in pick:
-                im = st.images[k].copy()
-                if contours:
-                    radius = max(1, round(max(im.shape[:2]) / 150))
-                    for (x, y), v in zip(st.contours[k], local[k], strict=True):
-                        u = min(1.0, v / scale)
-                        colour = (int(255 * u), 60, int(255 * (1 - u)))
-                        cv2.circle(im, (round(x), round(y)), radius, colour, -1, cv2.LINE_AA)
-                cells.append(im)
-                labels.append(f"{name}: {self.names[k]}")
-        return io.contact_sheet(cells, columns=len(pick), labels=labels, cell=cell)
+        """One row per stage, like the paper's figures 5-7; see :func:`before_after_figure`."""
+        return _pictures.before_after_figure(self, columns=columns, cell=cell, contours=contours)
 
 
 def _match_chain(descs, bar=None):

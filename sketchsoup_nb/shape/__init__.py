@@ -19,12 +19,14 @@ in parallel.
 
 from ._contour import contour, foreground_mask
 from ._descriptors import Descriptor, descriptor, inner_distances, tangent_angles
+from ._kernels import batch_distances
 from ._match import OCCLUSION, Match, cost_matrix, distances, full_correspondence, match
 
 __all__ = [
     "OCCLUSION",
     "Descriptor",
     "Match",
+    "batch_distances",
     "contour",
     "cost_matrix",
     "descriptor",

@@ -12,8 +12,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from joblib import Parallel, delayed, effective_n_jobs
 
+from .._parallel import Runner
 from .._validate import check_int, check_number
 from ..errors import InputError
 from . import _kernels
@@ -292,7 +292,7 @@ def distances(
     chunk_size : int, optional
         Pairs per task; by default about eight tasks per worker, at most
         20,000 pairs each.
-    progress : callable or tqdm, optional
+    progress : callable, tqdm or True, optional
         Called as ``progress(done, total)`` after each chunk, or
         ``progress.update(n)`` when it has an ``update`` method.
 
@@ -331,25 +331,19 @@ def distances(
     occlusion = check_number(occlusion, "occlusion", low=0.0)
     hists = np.stack([d.histograms for d in descs]).astype(_DTYPE)
     reflected = np.stack([d.reflected for d in descs]).astype(_DTYPE) if mirror else hists
-    workers = effective_n_jobs(n_jobs)
     total = len(pairs)
-    if chunk_size is None:
-        chunk_size = min(20_000, max(200, math.ceil(total / (8 * workers))))
-    chunk_size = check_int(chunk_size, "chunk_size", low=1)
-    chunks = [pairs[s : s + chunk_size] for s in range(0, total, chunk_size)]
-    if workers == 1 or len(chunks) == 1:
-        results = (_distance_chunk(hists, reflected, c, occlusion, bool(mirror)) for c in chunks)
-    else:
-        results = Parallel(n_jobs=workers, backend="loky", return_as="generator")(
-            delayed(_distance_chunk)(hists, reflected, c, occlusion, bool(mirror)) for c in chunks
-        )
-    out, done = [], 0
-    for r in results:
-        out.append(r)
-        done += len(r)
-        if progress is not None:
-            if hasattr(progress, "update"):
-                progress.update(len(r))
-            else:
-                progress(done, total)
-    return np.concatenate(out)
+    out = np.empty(total)
+    with Runner(n_jobs) as runner:
+        if chunk_size is None:
+            chunk_size = min(20_000, max(200, math.ceil(total / (8 * runner.workers))))
+        chunk_size = check_int(chunk_size, "chunk_size", low=1)
+        starts = range(0, total, chunk_size)
+        tasks = [
+            (hists, reflected, pairs[s : s + chunk_size], occlusion, bool(mirror)) for s in starts
+        ]
+        weights = [len(t[2]) for t in tasks]
+        for t, r in runner.run(
+            _distance_chunk, tasks, weights=weights, progress=progress, stage="distances"
+        ):
+            out[starts[t] : starts[t] + len(r)] = r
+    return out

@@ -225,7 +225,7 @@ class CollectionBrowser(widgets.VBox):
         """Give ``image_id`` a role: "source", "target", or "anchor" (toggles it)."""
         role = self.role if role is None else role
         self._valid_role({"value": role})
-        image_id = self.coll._check_id(image_id, "image_id")
+        image_id = self.coll.check_id(image_id, "image_id")
         if role == "source":
             self.source = image_id
         elif role == "target":

@@ -153,12 +153,12 @@ def test_changed_image_is_recomputed(tmp_path):
     cache = tmp_path / "c.sqlite"
     coll = Collection.from_folder(tmp_path / "imgs", cache=cache, n_jobs=1)
     coll.build_graph(k=2, n_jobs=1)
-    before = coll._shapes[0]["contour"]
+    before = coll.descriptors()[0].contour
     coll.close()
     other = synthetic_silhouettes(1, "bottle", seed=9, size=96, colour=False)
     cv2.imwrite(str(tmp_path / "imgs" / f"{data.names[0]}.png"), other.images[0])
     again = Collection.from_folder(tmp_path / "imgs", cache=cache, n_jobs=1)
-    assert not np.allclose(again._shapes[0]["contour"], before)
+    assert not np.allclose(again.descriptors()[0].contour, before)
     again.build_graph(k=2, n_jobs=1)
     assert 0 < again.last_build["computed"] < again.last_build["pairs"]
     again.close()

@@ -1,0 +1,183 @@
+"""One batch runner for every parallel stage: here, in a joblib pool, or on a Dask cluster.
+
+A stage cuts its work into batches and hands them here as tasks; the runner
+calls ``func(*task)`` for every task and yields ``(index, result)`` as each
+task finishes, in the order they finish, so that the caller can commit each
+result (to a cache, say) while the others still run. Without a scheduler the
+tasks run in this process (one worker) or in a joblib pool: processes (loky),
+or threads for kernels that release the GIL. Given a scheduler they are Dask
+tasks on a distributed cluster. joblib and Dask do the scheduling; this
+module only picks one, counts its workers and reports progress through
+:class:`~sketchsoup_nb._progress.Progress`.
+
+>>> from operator import add
+>>> sorted(run_batches(add, [(1, 2), (3, 4)], n_jobs=1))
+[(0, 3), (1, 7)]
+"""
+
+import math
+
+from joblib import Parallel, delayed, effective_n_jobs
+
+from ._progress import Progress
+from .errors import InputError
+
+__all__ = ["Runner", "batch_size", "run_batches"]
+
+
+def batch_size(total, workers, *, per_worker=8, low=16, high=2000):
+    """Items per batch: about ``per_worker`` batches per worker, within [low, high] items.
+
+    Several batches per worker keep every worker busy to the end when batches
+    take unequal times; the bounds keep a batch worth sending, and small
+    enough to commit often.
+
+    Examples
+    --------
+    >>> batch_size(10_000, 4), batch_size(10, 4), batch_size(10**8, 4)
+    (313, 16, 2000)
+    """
+    return int(min(high, max(low, math.ceil(total / (per_worker * max(1, workers))))))
+
+
+def _client(scheduler):
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise InputError(
+            "scheduler= needs dask.distributed: pip install 'sketchsoup_nb[dask]'"
+        ) from None
+    if isinstance(scheduler, Client):
+        return scheduler, False
+    if isinstance(scheduler, str):
+        return Client(scheduler, set_as_default=False), True
+    raise InputError(
+        f"scheduler must be a 'tcp://host:port' address or a dask.distributed.Client, "
+        f"got {type(scheduler).__name__}"
+    )
+
+
+def _indexed(func, i, task):
+    return i, func(*task)
+
+
+class Runner:
+    """Where batches run: this process, a joblib pool, or a Dask cluster.
+
+    Use it as a context manager: a Client opened for an address is closed on
+    exit (a Client passed in is left open).
+
+    Parameters
+    ----------
+    n_jobs : int
+        Local workers (joblib convention: -1 is every core; 1 runs every task
+        in this process). Not used with a scheduler.
+    scheduler : str or dask.distributed.Client, optional
+        A ``"tcp://host:port"`` address or a Client: run the tasks on that
+        cluster (its workers must be able to import ``sketchsoup_nb``).
+    threads : bool
+        Local workers are threads of this process rather than processes: for
+        compiled kernels that release the GIL, whose tasks need no pickling.
+
+    Attributes
+    ----------
+    workers : int
+        How many tasks run at once: joblib's effective ``n_jobs``, or the
+        total threads of the cluster's workers (at least 1).
+
+    Raises
+    ------
+    InputError
+        ``scheduler`` is neither an address nor a Client, or
+        ``dask.distributed`` is not installed.
+
+    Examples
+    --------
+    >>> with Runner(n_jobs=1) as runner:
+    ...     runner.workers, dict(runner.run(pow, [(2, 3), (3, 2)]))
+    (1, {0: 8, 1: 9})
+    """
+
+    def __init__(self, n_jobs=-1, scheduler=None, *, threads=False):
+        self.threads = bool(threads)
+        self.client, self._own = (None, False) if scheduler is None else _client(scheduler)
+        if self.client is None:
+            self.workers = effective_n_jobs(n_jobs)
+        else:
+            self.workers = max(1, sum(self.client.nthreads().values()))
+
+    def close(self):
+        """Close the Client this runner opened for an address."""
+        if self._own:
+            self.client.close()
+            self._own = False
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+    def run(self, func, tasks, *, weights=None, progress=None, stage=""):
+        """Run ``func(*task)`` for every task; yield ``(index, result)`` as each finishes.
+
+        Parameters
+        ----------
+        func : callable
+            A module-level function (workers import it by name).
+        tasks : sequence of tuple
+            The arguments of each call.
+        weights : sequence of int, optional
+            Progress steps of each task (its number of items); 1 each by default.
+        progress : callable, tqdm or True, optional
+            Advanced by a task's weight once the caller has taken its result.
+        stage : str
+            The name a progress bar shows.
+
+        Yields
+        ------
+        (int, object)
+            The index of a task in ``tasks`` and what ``func`` returned.
+        """
+        if not tasks:
+            return
+        weights = [1] * len(tasks) if weights is None else list(weights)
+        with Progress(progress, sum(weights), stage) as bar:
+            for i, result in self._results(func, tasks):
+                yield i, result
+                bar.step(weights[i])
+
+    def _results(self, func, tasks):
+        if self.client is not None:
+            from dask.distributed import as_completed
+
+            futures = [self.client.submit(func, *t, pure=False) for t in tasks]
+            index = {f.key: i for i, f in enumerate(futures)}
+            # The client's own loop: an address's Client is not the default
+            # client, and as_completed would look for one.
+            for f in as_completed(futures, loop=self.client.loop):
+                yield index[f.key], f.result()
+                f.release()
+            return
+        if self.workers == 1 or len(tasks) == 1:
+            for i, t in enumerate(tasks):
+                yield i, func(*t)
+            return
+        yield from Parallel(
+            n_jobs=self.workers,
+            backend="threading" if self.threads else "loky",
+            return_as="generator_unordered",
+        )(delayed(_indexed)(func, i, t) for i, t in enumerate(tasks))
+
+
+def run_batches(
+    func, tasks, *, n_jobs=-1, scheduler=None, threads=False, weights=None, progress=None, stage=""
+):
+    """Run ``func(*task)`` for every task; yield ``(index, result)`` as each finishes.
+
+    A :class:`Runner` for one batch of tasks; see :meth:`Runner.run` for the
+    arguments.
+    """
+    with Runner(n_jobs, scheduler, threads=threads) as runner:
+        yield from runner.run(func, tasks, weights=weights, progress=progress, stage=stage)
