@@ -676,7 +676,7 @@ class Sequence:
     # ---------------------------------------------------------------- figures
 
     def before_after_figure(self, *, columns=8, cell=160, contours=True):
-        """One row per stage, like the paper's figures 5-7; see :func:`before_after_figure`."""
+        """One row per stage, as the paper's figures 5-7; see ``_pictures.before_after_figure``."""
         return _pictures.before_after_figure(self, columns=columns, cell=cell, contours=contours)
 
 

@@ -134,8 +134,9 @@ def shape_row(position, desc, global_descriptor, size):
     position : int
         The file's position in :meth:`Store.open_images`.
     desc : Descriptor
-        Its contour and shape context; the histograms are kept as counts,
-        exact in uint8 (a histogram holds the M - 1 other points).
+        Its contour and shape context; the histograms are kept as uint8
+        counts (a histogram counts the M - 1 other points, so they are exact
+        while no bin holds more than 255: always for M <= 256).
     global_descriptor : ndarray of float64
     size : tuple of int
         The image's (height, width).
