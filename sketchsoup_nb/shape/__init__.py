@@ -36,6 +36,7 @@ from ._descriptors import (
     inner_distances,
     tangent_angles,
 )
+from ._kernels import batch_distances
 from ._match import OCCLUSION, Match, cost_matrix, distances, full_correspondence, match
 from ._similarity import (
     apply_similarity,
@@ -54,6 +55,7 @@ __all__ = [
     "apply_similarity",
     "chi2_cost",
     "compose_similarities",
+    "batch_distances",
     "contour",
     "cost_matrix",
     "descriptor",
