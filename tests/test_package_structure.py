@@ -123,7 +123,7 @@ def test_no_private_name_crosses_a_module():
 
 def test_no_private_attribute_of_another_object():
     bad = []
-    for module, (path, _) in MODULES.items():
+    for path, _ in MODULES.values():
         tree = ast.parse(path.read_text(), filename=str(path))
         own = _defined_here(tree)
         for node in ast.walk(tree):
@@ -137,8 +137,7 @@ def test_no_private_attribute_of_another_object():
             if isinstance(value, ast.Call) and getattr(value.func, "id", None) == "super":
                 continue
             bad.append(
-                f"{path.relative_to(PACKAGE.parent)}:{node.lineno} "
-                f"reads {ast.unparse(node)}"
+                f"{path.relative_to(PACKAGE.parent)}:{node.lineno} reads {ast.unparse(node)}"
             )
     assert not bad, "\n".join(bad)
 
