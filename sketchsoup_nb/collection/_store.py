@@ -20,6 +20,7 @@ import hashlib
 import json
 import sqlite3
 import zlib
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -107,22 +108,33 @@ def _decode(kind, counts, reflected, contour, mean_distance, bins):
         n_dist=n_dist,
         n_theta=n_theta,
         log_base=log_base,
+        counts=counts,
+        reflected_counts=reflected,
     )
 
 
+@dataclass(frozen=True, eq=False)
 class StoredDescriptor(Descriptor):
     """A :class:`~sketchsoup_nb.shape.Descriptor` read from the cache.
 
-    The same descriptor in every respect, but it pickles as the cache keeps
-    it, with uint8 histogram counts (8 times smaller than float64
-    histograms), so that the tasks carrying descriptors to worker processes
-    or a Dask cluster stay small; unpickling restores the same histograms,
-    bit for bit.
+    The same descriptor in every respect, but it keeps the uint8 histogram
+    counts it was decoded from and pickles as them (8 times smaller than
+    float64 histograms), so that the tasks carrying descriptors to worker
+    processes or a Dask cluster stay small and cost the sender no
+    re-encoding; unpickling restores the same histograms, bit for bit.
+
+    Attributes
+    ----------
+    counts, reflected_counts : uint8 (M, n_dist * n_theta)
+        The histograms times M - 1, as the cache holds them.
     """
+
+    counts: np.ndarray = field(default=None, repr=False)
+    reflected_counts: np.ndarray = field(default=None, repr=False)
 
     def __reduce__(self):
         bins = (self.n_dist, self.n_theta, self.log_base)
-        counts = (_counts(self.histograms), _counts(self.reflected))
+        counts = (self.counts, self.reflected_counts)
         return _decode, (self.kind, *counts, self.contour, self.mean_distance, bins)
 
 
