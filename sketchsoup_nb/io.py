@@ -81,6 +81,13 @@ sys.modules[__name__].__class__ = _IoModule
 #: A pixel is ink when it is darker than this (sketches are dark on white).
 INK_THRESHOLD = 0.5
 
+#: A sketch is blank when its darkest pixel is less than this much darker
+#: than its paper (its 90th percentile): a white or evenly grey page. Light
+#: pencil at 30 % of black is 0.3 darker than its paper, so it passes;
+#: whether faint, tiny or noisy strokes can be traced is for
+#: :func:`sketchsoup_nb.sketch.preprocess` to say, with its own measures.
+MIN_INK_CONTRAST = 0.05
+
 _MIN_SIDE = 8
 #: Longest canvas side :func:`load_sketches` accepts for ``size``, in pixels.
 MAX_CANVAS_SIDE = 1 << 15
@@ -373,11 +380,7 @@ def load_sketches(source, *, size=None, max_pixels=None, min_count=2):
             arr = check_array_image(item, label, min_side=_MIN_SIDE, max_pixels=max_pixels)
             img = _convert_mode(arr, "grey")
             names.append(f"sketch_{i}")
-        if not (img < INK_THRESHOLD).any():
-            raise InputError(
-                f"{label} is blank: no ink pixels darker than {INK_THRESHOLD}; sketches are "
-                "dark strokes on white paper (invert it if it is light on dark)"
-            )
+        _check_not_blank(img, label)
         images.append(img)
     canvas, transforms = _common_canvas([im.shape for im in images], size)
     placed = [_place(im, t) for im, t in zip(images, transforms, strict=True)]
@@ -401,14 +404,29 @@ def fit_to_canvas(image, shape, *, name="image"):
     else:
         img = _convert_mode(check_array_image(image, name, min_side=_MIN_SIDE), "grey")
         label = name
-    if not (img < INK_THRESHOLD).any():
-        raise InputError(
-            f"{label} is blank: no ink pixels darker than {INK_THRESHOLD}; sketches are dark "
-            "strokes on white paper"
-        )
+    _check_not_blank(img, label)
     ch, cw = shape
     t = _transform(img.shape, _padded(img.shape, cw / ch), (ch, cw))
     return _place(img, t), t
+
+
+def _check_not_blank(img, label):
+    """Refuse a page with no stroke darker than its paper by :data:`MIN_INK_CONTRAST`.
+
+    Raises
+    ------
+    InputError
+        Naming the sketch, with its measured darkest and paper levels.
+    """
+    paper = float(np.percentile(img, 90))
+    darkest = float(img.min())
+    if paper - darkest < MIN_INK_CONTRAST:
+        raise InputError(
+            f"{label} is blank: its darkest pixel ({darkest:.3f}) is only "
+            f"{paper - darkest:.3f} darker than its paper ({paper:.3f}), less than "
+            f"{MIN_INK_CONTRAST}; sketches are dark strokes on lighter paper (invert it if it "
+            "is light on dark)"
+        )
 
 
 def _padded(shape, aspect):

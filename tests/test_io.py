@@ -226,6 +226,21 @@ def test_float_out_of_range():
     _assert_names(e, "sketches[0]", "[0, 1]")
 
 
+def test_light_pencil_is_not_blank():
+    # Strokes at 30 % of black on white, and on grey paper: faint, not empty.
+    for paper in (1.0, 0.75):
+        page = np.full((40, 40), paper, np.float32)
+        page[20, 5:35] = paper - 0.3 * paper
+        assert ss.load_sketches([page, page]).shape == (40, 40)
+
+
+def test_a_faint_even_grey_page_is_blank():
+    page = np.full((40, 40), 0.8, np.float32)
+    page[20, 5:35] = 0.77
+    with pytest.raises(InputError, match=r"sketches\[0\] is blank.*0\.030 darker"):
+        ss.load_sketches([page, page])
+
+
 def test_blank_sketch_is_named(tmp_path):
     ink = np.ones((20, 20), np.float32)
     ink[10, 2:18] = 0
@@ -233,7 +248,7 @@ def test_blank_sketch_is_named(tmp_path):
     _write(tmp_path / "b.png", np.full((20, 20), 250, np.uint8))
     with pytest.raises(InputError) as e:
         ss.load_sketches(tmp_path)
-    _assert_names(e, "b.png", "blank", "0.5")
+    _assert_names(e, "b.png", "blank", "0.980", "0.05")
     with pytest.raises(InputError) as e:
         ss.load_sketches([ink, np.ones((20, 20))])
     _assert_names(e, "sketches[1]", "blank")
