@@ -8,6 +8,7 @@ parameters) that tests and benchmarks measure against.
 
 from ._deform import DeformedPair, deformed_pair, endpoint_error
 from ._download import DatasetSpec, download, extract, fetch_dataset
+from ._media import COLOUR_MEDIA, MEDIA, media_variant
 from ._silhouettes import SILHOUETTE_FAMILIES, SyntheticSilhouettes, synthetic_silhouettes
 from ._sketches import SKETCH_KINDS, SyntheticSketches, synthetic_sketches
 
@@ -25,4 +26,7 @@ __all__ = [
     "download",
     "extract",
     "fetch_dataset",
+    "MEDIA",
+    "COLOUR_MEDIA",
+    "media_variant",
 ]
