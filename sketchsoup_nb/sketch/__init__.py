@@ -12,6 +12,7 @@ from ._pictures import (
     embedding_picture,
     k_strip,
     match_picture,
+    media_sheet,
     mesh_picture,
     overlay_picture,
     warped_sketch,
@@ -50,4 +51,5 @@ __all__ = [
     "correspondence_picture",
     "embedding_picture",
     "k_strip",
+    "media_sheet",
 ]

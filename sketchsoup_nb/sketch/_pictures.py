@@ -8,7 +8,9 @@ import numpy as np
 
 from .._fields import forward_warp
 from .._images import UINT8_MAX, levels_to_uint8, to_uint8
+from ..errors import RegistrationError
 from ._embed import line_direction as _line_direction
+from ._preprocess import preprocess
 
 #: Score colours: red for unconfirmed matches, through yellow, to green for
 #: matches confirmed by every other sketch.
@@ -223,3 +225,125 @@ def correspondence_picture(image_i, image_j, points, *, max_points=60):
         cv2.circle(canvas, (int(round(xi)), int(round(yi))), r, colour, -1, cv2.LINE_AA)
         cv2.circle(canvas, (int(round(xj)) + off, int(round(yj))), r, colour, -1, cv2.LINE_AA)
     return canvas
+
+
+#: media_sheet: how far a variant is faded under its red centre lines, their
+#: colour (RGB), the white gap between cells and the label colour and height.
+SHEET_FADE, SHEET_LINE, SHEET_GAP, SHEET_LABEL, SHEET_LABEL_PX = (
+    0.6,
+    (220, 30, 30),
+    6,
+    (30, 60, 160),
+    16,
+)
+
+
+def _rgb(image):
+    """A grey or RGB float image in [0, 1] as RGB uint8."""
+    pixels = to_uint8(image)
+    return pixels if pixels.ndim == 3 else cv2.cvtColor(pixels, cv2.COLOR_GRAY2RGB)
+
+
+def _grey(image):
+    """A grey float image; RGB goes to Rec. 601 luma, as ``ss.load_sketches`` converts it."""
+    image = np.asarray(image, np.float32)
+    return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+
+
+def _label(cell, text):
+    cv2.rectangle(cell, (0, 0), (cell.shape[1] - 1, SHEET_LABEL_PX), (255, 255, 255), -1)
+    cv2.putText(
+        cell,
+        text,
+        (3, SHEET_LABEL_PX - 4),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.4,
+        SHEET_LABEL,
+        1,
+        cv2.LINE_AA,
+    )
+    return cell
+
+
+def _fit(picture, size):
+    h, w = picture.shape[:2]
+    if (w, h) == size:
+        return picture
+    shrink = w > size[0]
+    return cv2.resize(picture, size, interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
+
+
+def media_sheet(variants, *, cell=None):
+    """One sketch in several media, each beside what section 3.1 makes of it.
+
+    One row per variant: the variant as given, the normalised image that the
+    centre lines are traced on (``pre.media.image`` where preprocessing
+    normalises the medium, else ``pre.filtered``), and the centre lines in
+    red over the faded variant. A variant that :func:`preprocess` refuses
+    keeps its row, with the reason in place of the last two pictures.
+
+    Parameters
+    ----------
+    variants : sequence of (str, array)
+        Labels and images: grey (H, W) or RGB (H, W, 3) floats in [0, 1],
+        e.g. ``[(m, ss.datasets.media_variant(sketch, m)) for m in media]``.
+        RGB images reach :func:`preprocess` as Rec. 601 grey, as
+        ``ss.load_sketches`` converts them. Sizes may differ (scans).
+    cell : (int, int), optional
+        Width and height of every picture; default the first variant's size.
+
+    Returns
+    -------
+    uint8 (R cell_h + (R - 1) 6, 3 cell_w + 12, 3)
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, section 3.1.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> page = np.ones((64, 64), np.float32)
+    >>> page[20:23, 8:56] = page[8:56, 30:33] = 0.0
+    >>> media_sheet([("as drawn", page), ("grey", 0.5 + 0.5 * page)]).shape
+    (134, 204, 3)
+    """
+    variants = list(variants)
+    if cell is None:
+        h, w = np.asarray(variants[0][1]).shape[:2]
+        cell = (w, h)
+    cell = (int(cell[0]), int(cell[1]))
+    blank = np.full((cell[1], cell[0], 3), UINT8_MAX, np.uint8)
+    rows = []
+    for label, image in variants:
+        image = np.asarray(image, np.float32)
+        size = "" if image.shape[1::-1] == cell else f" ({image.shape[1]} x {image.shape[0]})"
+        shown = _label(_fit(_rgb(image), cell), f"{label}{size}")
+        try:
+            pre = preprocess(_grey(image), name=label)
+        except RegistrationError as exc:
+            reason = _label(blank.copy(), "refused:")
+            words, line, y = str(exc).split(), "", 2 * SHEET_LABEL_PX
+            for word in words:
+                if len(line) + len(word) > cell[0] // 7:
+                    cv2.putText(reason, line, (3, y), 0, 0.35, SHEET_LINE, 1, cv2.LINE_AA)
+                    line, y = "", y + 13
+                line = f"{line} {word}".strip()
+            cv2.putText(reason, line, (3, y), 0, 0.35, SHEET_LINE, 1, cv2.LINE_AA)
+            cells = [shown, reason, blank]
+        else:
+            media = getattr(pre, "media", None)
+            normal = media.image if media is not None else pre.filtered
+            what = "normalised" if media is not None else "filtered"
+            lines = _rgb(1.0 - (1.0 - _grey(image)) * (1.0 - SHEET_FADE))
+            lines[pre.centerline] = SHEET_LINE
+            cells = [
+                shown,
+                _label(_fit(_rgb(normal), cell), what),
+                _label(_fit(lines, cell), f"centre lines, {len(pre.samples)} samples"),
+            ]
+        gap = np.full((cell[1], SHEET_GAP, 3), UINT8_MAX, np.uint8)
+        rows.append(np.concatenate([cells[0], gap, cells[1], gap, cells[2]], 1))
+    gap = np.full((SHEET_GAP, rows[0].shape[1], 3), UINT8_MAX, np.uint8)
+    parts = [p for row in rows for p in (row, gap)][:-1]
+    return np.concatenate(parts, 0)
