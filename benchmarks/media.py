@@ -31,7 +31,8 @@ holds a ``sketchsoup_nb`` package instead. Colour variants reach a
     python benchmarks/media.py [--shoes 30] [--baseline-ref REF | --baseline-tree DIR] [--write]
 
 Prints a table; with ``--write`` puts it in benchmarks/RESULTS.md (section
-"media") with the command.
+"media") with the command, and the first generated mug's media sheet in
+benchmarks/media_sheet.png.
 """
 
 import argparse
@@ -49,6 +50,7 @@ from scipy.spatial import cKDTree
 
 import sketchsoup_nb as ss
 from sketchsoup_nb.datasets import COLOUR_MEDIA, MEDIA, media_variant, synthetic_sketches
+from sketchsoup_nb.sketch import media_sheet
 
 ROOT = Path(__file__).resolve().parents[1]
 SHOES = ROOT.parent / "shared" / "data" / "qmul_shoe_sketches"
@@ -278,6 +280,9 @@ def main(argv=None):
         command = "python benchmarks/media.py" + " ".join(
             [""] + [a for a in (argv if argv is not None else sys.argv[1:]) if a != "--write"]
         )
+        sheet = ROOT / "benchmarks" / "media_sheet.png"
+        mug = sets["generated"][0]
+        ss.save_image(sheet, media_sheet([(m, media_variant(mug, m)) for m in MEDIA]))
         section = [
             "## media",
             "",
@@ -286,6 +291,9 @@ def main(argv=None):
             *lines,
             "",
             notes,
+            "",
+            "The first generated mug in every medium, with what section 3.1 makes of it "
+            "(`ss.sketch.media_sheet`): [media_sheet.png](media_sheet.png).",
             "",
         ]
         _write_section(ROOT / "benchmarks" / "RESULTS.md", "media", "\n".join(section))

@@ -419,6 +419,32 @@ def _demo_registration(out, ctx):
     return figures
 
 
+#: The media the demo's media sheet shows, one row each (issue 14).
+DEMO_MEDIA = ("as drawn", "pencil", "ballpoint", "marker", "photographed page", "JPEG")
+
+
+def _demo_media(out, ctx):
+    """One generated car view in several media, with its normalised image and centre lines."""
+    from . import io
+    from .datasets import media_variant
+    from .sketch import media_sheet
+
+    _, data = ctx["samples"][("sketches", "car")]
+    sketch = data.images[0]
+    variants = [(m, media_variant(sketch, m, seed=ctx.get("seed", 0))) for m in DEMO_MEDIA]
+    path = out / "media.png"
+    io.save_image(path, media_sheet(variants))
+    return [
+        (
+            "Media",
+            path,
+            "one car view as drawn, in pencil (40 % ink), ballpoint, marker, photographed on "
+            "grey unevenly lit paper and as a JPEG; each with the image section 3.1 traces "
+            "(normalised, or filtered) and its centre lines in red; a refused version says why",
+        )
+    ]
+
+
 def _demo_design_space(out, ctx):
     """The embedding, a tour GIF and a k comparison (SketchSoup section 4)."""
     import numpy as np
@@ -559,6 +585,7 @@ def _demo_morph(out, ctx):
 DEMO_STAGES = [
     ("sample data", _demo_samples),
     ("registration (SketchSoup section 3)", _demo_registration),
+    ("sketches as people draw them (SketchSoup section 3.1)", _demo_media),
     ("interpolation and the design space (SketchSoup section 4)", _demo_design_space),
     ("smooth sequences through a collection (smooth-sequences sections 4-5.1)", _demo_collection),
     ("data-driven morphs (smooth-sequences sections 5.2-7)", _demo_morph),

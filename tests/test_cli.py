@@ -72,6 +72,11 @@ def test_demo_writes_index_with_pictures(tmp_path):
     index = (tmp_path / "index.html").read_text()
     pictures = sorted(tmp_path.glob("*.png"))
     assert len(pictures) >= 6
+    # The media sheet (issue 14): one row per medium, three pictures of the car view each.
+    media = io.read_image(tmp_path / "media.png")
+    rows = len(cli.DEMO_MEDIA)
+    assert media.shape[0] == rows * 256 + (rows - 1) * 6 and media.shape[1] == 3 * 256 + 12
+    assert "media.png" in index
     for p in pictures:
         assert p.name in index
         img = io.read_image(p)

@@ -228,7 +228,8 @@ def correspondence_picture(image_i, image_j, points, *, max_points=60):
 
 
 #: media_sheet: how far a variant is faded under its red centre lines, their
-#: colour (RGB), the white gap between cells and the label colour and height.
+#: colour (RGB), the white gap between cells, the label colour and height,
+#: and the cell width past which text grows with the cell.
 SHEET_FADE, SHEET_LINE, SHEET_GAP, SHEET_LABEL, SHEET_LABEL_PX = (
     0.6,
     (220, 30, 30),
@@ -236,6 +237,7 @@ SHEET_FADE, SHEET_LINE, SHEET_GAP, SHEET_LABEL, SHEET_LABEL_PX = (
     (30, 60, 160),
     16,
 )
+SHEET_TEXT_CELL = 256
 
 
 def _rgb(image):
@@ -250,18 +252,31 @@ def _grey(image):
     return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
 
 
+def _text_scale(cell):
+    """Text grows with the cell: OpenCV's font scale is in pixels, not in cell widths."""
+    return max(1.0, cell.shape[1] / SHEET_TEXT_CELL)
+
+
 def _label(cell, text):
-    cv2.rectangle(cell, (0, 0), (cell.shape[1] - 1, SHEET_LABEL_PX), (255, 255, 255), -1)
-    cv2.putText(
-        cell,
-        text,
-        (3, SHEET_LABEL_PX - 4),
-        cv2.FONT_HERSHEY_SIMPLEX,
-        0.4,
-        SHEET_LABEL,
-        1,
-        cv2.LINE_AA,
-    )
+    k = _text_scale(cell)
+    height = int(SHEET_LABEL_PX * k)
+    cv2.rectangle(cell, (0, 0), (cell.shape[1] - 1, height), (255, 255, 255), -1)
+    cv2.putText(cell, text, (3, height - int(4 * k)), 0, 0.4 * k, SHEET_LABEL, 1, cv2.LINE_AA)
+    return cell
+
+
+def _reason(cell, text):
+    """The refusal's message, wrapped to the cell's width, in red."""
+    cell = _label(cell, "refused:")
+    k = _text_scale(cell)
+    step, width = int(13 * k), int(cell.shape[1] / (6 * k))
+    line, y = "", int(2 * SHEET_LABEL_PX * k)
+    for word in text.split():
+        if line and len(line) + len(word) > width:
+            cv2.putText(cell, line, (3, y), 0, 0.35 * k, SHEET_LINE, 1, cv2.LINE_AA)
+            line, y = "", y + step
+        line = f"{line} {word}".strip()
+    cv2.putText(cell, line, (3, y), 0, 0.35 * k, SHEET_LINE, 1, cv2.LINE_AA)
     return cell
 
 
@@ -322,14 +337,7 @@ def media_sheet(variants, *, cell=None):
         try:
             pre = preprocess(_grey(image), name=label)
         except RegistrationError as exc:
-            reason = _label(blank.copy(), "refused:")
-            words, line, y = str(exc).split(), "", 2 * SHEET_LABEL_PX
-            for word in words:
-                if len(line) + len(word) > cell[0] // 7:
-                    cv2.putText(reason, line, (3, y), 0, 0.35, SHEET_LINE, 1, cv2.LINE_AA)
-                    line, y = "", y + 13
-                line = f"{line} {word}".strip()
-            cv2.putText(reason, line, (3, y), 0, 0.35, SHEET_LINE, 1, cv2.LINE_AA)
+            reason = _reason(blank.copy(), str(exc))
             cells = [shown, reason, blank]
         else:
             media = getattr(pre, "media", None)

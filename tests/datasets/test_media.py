@@ -155,3 +155,23 @@ def test_bad_arguments_say_what_is_accepted(sketch):
         media_variant(sketch, "JPEG", quality=0)
     with pytest.raises(InputError, match=r"\[0, 1\]"):
         media_variant(sketch * 2, "pencil")
+
+
+def test_media_sheet_has_a_row_per_medium_and_marks_refusals(sketch):
+    from sketchsoup_nb.sketch import media_sheet
+
+    media = ("as drawn", "ballpoint", "low-resolution scan", "JPEG")
+    variants = [(m, media_variant(sketch, m, seed=2)) for m in media]
+    blank = np.ones_like(sketch)
+    sheet = media_sheet([*variants, ("empty page", blank)])
+    assert sheet.dtype == np.uint8 and sheet.shape == (5 * 128 + 4 * 6, 3 * 128 + 12, 3)
+
+    def row(r, c):
+        return sheet[r * 134 : r * 134 + 128, c * 134 : c * 134 + 128]
+
+    # Centre lines are drawn in red over the as-drawn sketch, on its strokes.
+    red = (row(0, 2)[..., 0] > 200) & (row(0, 2)[..., 1] < 60)
+    assert red.sum() > 100 and (sketch[red] < 0.8).mean() > 0.9
+    # The empty page is refused: no centre lines, only the reason in red text.
+    red_empty = (row(4, 2)[..., 0] > 200) & (row(4, 2)[..., 1] < 60)
+    assert not red_empty.any() and (row(4, 1) < 128).any()
