@@ -67,6 +67,17 @@ REC601 = np.array([0.299, 0.587, 0.114], np.float32)
 #: sketch, saved as JPEG.
 BENCH_ONLY = {"pencil, photographed, JPEG": ("pencil", "photographed page", "JPEG")}
 BENCH_MEDIA = (*MEDIA, *BENCH_ONLY)
+#: The rows of the stored media sheet.
+SHEET_MEDIA = (
+    "as drawn",
+    "pencil",
+    "ballpoint",
+    "marker",
+    "photographed page",
+    "JPEG",
+    "low-resolution scan",
+    "red pen",
+)
 COLOUR = (*COLOUR_MEDIA, *BENCH_ONLY)
 
 
@@ -280,9 +291,13 @@ def main(argv=None):
         command = "python benchmarks/media.py" + " ".join(
             [""] + [a for a in (argv if argv is not None else sys.argv[1:]) if a != "--write"]
         )
+        from PIL import Image
+
         sheet = ROOT / "benchmarks" / "media_sheet.png"
         mug = sets["generated"][0]
-        ss.save_image(sheet, media_sheet([(m, media_variant(mug, m)) for m in MEDIA]))
+        picture = media_sheet([(m, media_variant(mug, m)) for m in SHEET_MEDIA])
+        # 64 colours keep the stored figure small (the paper noise defeats PNG's filters).
+        Image.fromarray(picture).quantize(64).save(sheet, optimize=True)
         section = [
             "## media",
             "",
