@@ -210,6 +210,16 @@ def measure(code, sets):
     return out
 
 
+def write_sheet(path, sketch):
+    """The media sheet of one sketch, as a 128-colour PNG."""
+    from PIL import Image
+
+    picture = media_sheet([(m, media_variant(sketch, m)) for m in SHEET_MEDIA])
+    # A palette keeps the stored figure small (the paper noise defeats PNG's filters).
+    palette = Image.fromarray(picture).quantize(128, method=Image.Quantize.FASTOCTREE)
+    palette.save(path, optimize=True)
+
+
 def _share(value):
     return "-" if np.isnan(value) else f"{value:.2f}"
 
@@ -291,13 +301,7 @@ def main(argv=None):
         command = "python benchmarks/media.py" + " ".join(
             [""] + [a for a in (argv if argv is not None else sys.argv[1:]) if a != "--write"]
         )
-        from PIL import Image
-
-        sheet = ROOT / "benchmarks" / "media_sheet.png"
-        mug = sets["generated"][0]
-        picture = media_sheet([(m, media_variant(mug, m)) for m in SHEET_MEDIA])
-        # 64 colours keep the stored figure small (the paper noise defeats PNG's filters).
-        Image.fromarray(picture).quantize(64).save(sheet, optimize=True)
+        write_sheet(ROOT / "benchmarks" / "media_sheet.png", sets["generated"][0])
         section = [
             "## media",
             "",

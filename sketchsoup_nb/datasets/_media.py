@@ -96,9 +96,22 @@ def _paper(ink):
     return np.clip(1.0 - ink, 0.0, 1.0).astype(np.float32)
 
 
+def _check_colour(colour, name):
+    """An RGB triple in [0, 1] as float32."""
+    try:
+        rgb = np.asarray(colour, np.float32).reshape(3)
+    except (TypeError, ValueError):
+        raise InputError(
+            f"{name} must be three numbers (R, G, B) in [0, 1], got {colour!r}"
+        ) from None
+    if not (np.isfinite(rgb).all() and (rgb >= 0).all() and (rgb <= 1).all()):
+        raise InputError(f"{name} must be three numbers (R, G, B) in [0, 1], got {colour!r}")
+    return rgb
+
+
 def _coloured(ink, colour):
     """RGB paper with ``ink`` (strength in [0, 1]) of the given colour laid on it."""
-    absorb = 1.0 - np.asarray(colour, np.float32)
+    absorb = 1.0 - _check_colour(colour, "colour")
     return np.clip(1.0 - ink[..., None] * absorb, 0.0, 1.0).astype(np.float32)
 
 
@@ -172,7 +185,7 @@ def _photographed(image, rng, *, paper=None, noise=PHOTO_NOISE, tint=PHOTO_TINT)
     light = paper * gradient * vignette
     reflectance = 1.0 - (1.0 - PHOTO_INK_REFLECTANCE) * _ink(image)
     grey = _soften((light * reflectance).astype(np.float32), PHOTO_BLUR)
-    rgb = grey[..., None] * np.asarray(tint, np.float32)
+    rgb = grey[..., None] * _check_colour(tint, "tint")
     rgb = rgb + noise * rng.standard_normal(rgb.shape).astype(np.float32)
     return np.clip(rgb, 0.0, 1.0).astype(np.float32)
 

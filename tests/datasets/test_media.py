@@ -155,6 +155,8 @@ def test_bad_arguments_say_what_is_accepted(sketch):
         media_variant(sketch, "JPEG", quality=0)
     with pytest.raises(InputError, match=r"\[0, 1\]"):
         media_variant(sketch * 2, "pencil")
+    with pytest.raises(InputError, match="colour must be three numbers"):
+        media_variant(sketch, "red pen", colour="red")
 
 
 def test_media_sheet_has_a_row_per_medium_and_marks_refusals(sketch):
