@@ -6,7 +6,9 @@ contributing sketch i, the generalised warp ``sum_j c_j W_ij`` (section 4.1)
 is summed, inverted by a few fixed-point steps at low resolution, upsampled
 to a backward map, and applied to the sketch and to its confidence map with
 one ``cv2.remap`` each; the warped sketches are blended with the two-sigmoid
-alpha of section 4.2 and the blend's contrast is normalised.
+alpha of section 4.2 and the blend's contrast is normalised to the stroke
+darkness of the sketches as warped into the frame, so that a frame next to a
+vertex carries the ink of the sketch at the vertex (issue 14).
 
 References
 ----------
@@ -124,7 +126,8 @@ class Renderer:
     A frame costs, per contributing sketch, a few remaps at low resolution
     (the inversion of its generalised warp and the transport of its alpha),
     one resize of its backward map and one full-resolution remap of its ink;
-    then one weighted sum and a histogram for the contrast.
+    then one weighted sum, and for the contrast a histogram of the blend and
+    one of each warped sketch.
 
     References
     ----------
@@ -304,8 +307,14 @@ class Renderer:
             alphas = self._alphas(weights, contributors, top, k, maps)
         h, w = self.shape
         ink_sum = None
+        level = 0.0
         for i in contributors:
-            ink = self.inks[i] if maps[i] is None else self._warp_ink(i, maps[i][1])
+            if maps[i] is None:
+                ink, own = self.inks[i], self.ink_level[i]
+            else:
+                ink = self._warp_ink(i, maps[i][1])
+                own = self._ink_level(ink) if contrast else 0.0
+            level += float(weights[i]) * own
             a = alphas[i]
             if not plain:
                 a = cv2.resize(a, (w, h), interpolation=cv2.INTER_LINEAR)
@@ -318,9 +327,12 @@ class Renderer:
         scale = 1.0
         if contrast:
             # Misaligned strokes blend to grey; rescale so the darkest strokes
-            # are as dark as the contributing sketches' strokes, and the
-            # brightness does not pulse while the pointer moves.
-            level = sum(float(weights[i]) * self.ink_level[i] for i in contributors)
+            # are as dark as the contributing sketches' strokes as they are
+            # drawn in this frame (warped: resampling softens a thin stroke's
+            # peak but keeps its ink), and the brightness does not pulse
+            # while the pointer moves. Against the unwarped sketches' level,
+            # the softened strokes of a frame next to a vertex were scaled up
+            # to the crisp sketch's peak: up to 1.4x its ink, a jump at e_i.
             now = self._ink_level(ink_sum)
             if now > 1e-3:
                 scale = level / now

@@ -284,7 +284,10 @@ class SketchSpace:
             ``"single"`` shows only the strokes of ``source`` (default: the
             largest contribution), warped to the interpolated shape.
         contrast : bool
-            Normalise the blend's contrast (section 4.2).
+            Normalise the blend's contrast (section 4.2): its darkest strokes
+            are rescaled to those of the contributing sketches as warped into
+            the frame, so the ink next to a vertex is that of the vertex's
+            sketch.
 
         Returns
         -------

@@ -3,7 +3,7 @@ import pytest
 
 import sketchsoup_nb as ss
 from sketchsoup_nb.errors import InputError
-from sketchsoup_nb.sketch._blend import PIVOT, blend_alpha, blend_constants
+from sketchsoup_nb.sketch._blend import PIVOT, Renderer, blend_alpha, blend_constants
 
 
 @pytest.fixture(scope="module")
@@ -35,6 +35,62 @@ def test_render_at_a_vertex_is_that_sketch(space):
         w[i] = 1.0
         for k in (0.0, 2.0, 5.0):
             assert np.abs(space.render(w, k=k) - space.images[i]).max() < 1e-3
+
+
+def vertex_ink_ratios(renderer, n, k, delta):
+    """Ink of the frames at (1 - delta) e_i + delta e_j (every j != i, and
+    delta split over two) over the ink of the frame at e_i, for every i."""
+    ratios = []
+    for i in range(n):
+        e = np.zeros(n)
+        e[i] = 1.0
+        base = (1.0 - renderer.render(e, k=k)).sum()
+        others = [j for j in range(n) if j != i]
+        for group in [[j] for j in others] + [others[:2], others[1:]]:
+            w = (1.0 - delta) * e
+            w[group] += delta / len(group)
+            ratios.append((1.0 - renderer.render(w, k=k)).sum() / base)
+    return np.array(ratios)
+
+
+@pytest.fixture(scope="module")
+def space256():
+    # Thin strokes at 256 px: their resampling by a small warp softens them
+    # enough that the old contrast normalisation put 1.06 to 1.09 times the
+    # vertex's ink in the frames 1 to 2 % away from it.
+    data = ss.datasets.synthetic_sketches("car", views=4, seed=0, size=256)
+    return ss.register(data.images, iterations=2, refine=2)
+
+
+def lighter(images):
+    """The same sketches with 40 % of their ink, as a light pencil."""
+    return [1.0 - 0.4 * (1.0 - im) for im in images]
+
+
+@pytest.mark.parametrize("light", [False, True], ids=["as drawn", "40 % ink"])
+@pytest.mark.parametrize("k", [0.0, 1.0, 2.0, 5.0])
+def test_ink_is_continuous_at_the_vertices(space256, k, light):
+    # Issue 14: leaving a vertex must not darken the drawing. The contrast
+    # normalisation used to rescale every frame to the unwarped sketches'
+    # stroke darkness, so the strokes softened by a tiny warp were scaled up.
+    sp = space256
+    images = lighter(sp.images) if light else sp.images
+    renderer = Renderer(images, sp.warp_field, sp.confidence_map, sp.n - 2)
+    for delta in (0.005, 0.01, 0.02):
+        ratios = vertex_ink_ratios(renderer, sp.n, k, delta)
+        assert np.abs(ratios - 1.0).max() < 0.05, (delta, ratios.round(3))
+
+
+@pytest.mark.shared
+def test_ink_is_continuous_at_the_vertices_of_real_light_sketches(shared):
+    # Real 1 px shoe strokes at 40 % ink: 1.04 to 1.44 times the vertex's ink
+    # 1 % away from it before issue 14.
+    files = sorted(shared("qmul_shoe_sketches").glob("*.png"))[:4]
+    sp = ss.register([ss.read_image(f, mode="grey") for f in files])
+    renderer = Renderer(lighter(sp.images), sp.warp_field, sp.confidence_map, sp.n - 2)
+    for k in (0.0, 2.0, 5.0):
+        ratios = vertex_ink_ratios(renderer, sp.n, k, 0.01)
+        assert np.abs(ratios - 1.0).max() < 0.05, (k, ratios.round(3))
 
 
 def test_k0_is_linear_alpha_blending_of_the_warped_sketches(space):
