@@ -176,8 +176,8 @@ class Renderer:
         every frame, and a histogram is 5x cheaper than a partition)."""
         sub = np.ascontiguousarray(ink[::3, ::3])
         hist = cv2.calcHist([sub], [0], None, [1024], [0.0, 1.0 + 1e-6])
-        cum = np.cumsum(hist.ravel())
-        b = int(np.searchsorted(cum, 0.995 * cum[-1]))
+        cum = hist.ravel().cumsum()
+        b = int(cum.searchsorted(0.995 * cum[-1]))
         return (b + 0.5) / 1024.0
 
     def _field(self, i, weights):
