@@ -7,6 +7,7 @@ Ideation using Design Sketches*, Computer Graphics Forum 2017.
 from ._embed import DesignSpace, design_distances
 from ._engine import RegistrationParams, check_correspondences
 from ._match import chi2_cost, match_points, patch_descriptors, shape_contexts
+from ._media import Media, normalise_media
 from ._pictures import (
     correspondence_picture,
     embedding_picture,
@@ -31,6 +32,8 @@ __all__ = [
     "design_distances",
     "preprocess",
     "Preprocessed",
+    "normalise_media",
+    "Media",
     "remove_hatching",
     "centerlines",
     "sample_points",

@@ -7,7 +7,11 @@ point samples on a regular grid: a Harris junction in the cell if there is
 one, else the centre-line pixel nearest the cell centre.
 
 Every length is given for the paper's images (about 500 px) and scaled by
-``max(h, w) / 500``.
+``max(h, w) / 500``. Before any of it the sketch goes through
+:func:`normalise_media` (white paper, typical stroke black, its stroke width
+measured); the thresholds are fractions of the sketch's ink contrast and the
+centre-line blur follows strokes wider than the paper's medium (see
+:func:`preprocess`).
 
 References
 ----------
@@ -27,9 +31,14 @@ import numpy as np
 
 from .._validate import check_number
 from ..errors import RegistrationError
+from ._media import MIN_SIGNAL_TO_NOISE, Media, normalise_media
 
 #: The image size the paper's pixel parameters refer to.
 PAPER_SIZE = 500.0
+
+#: The stroke width (pixels at :data:`PAPER_SIZE`) of the paper's medium, the
+#: dark pen strokes of its design sketches, which the pixel parameters are for.
+PAPER_STROKE_WIDTH = 4.0
 
 
 @dataclass
@@ -38,8 +47,8 @@ class Preprocessed:
 
     Attributes
     ----------
-    image : float32 (H, W)
-        The input sketch, ink dark on white.
+    image : float32 (H, W) or (H, W, 3)
+        The input sketch as given.
     filtered : float32 (H, W)
         After the rolling guidance filter (hatching blurred out).
     ink : float32 (H, W)
@@ -52,6 +61,9 @@ class Preprocessed:
     is_junction : bool (K,)
         Whether the sample is a Harris corner rather than the nearest
         centre-line pixel.
+    media : Media
+        The media normalisation the filters ran on (:func:`normalise_media`):
+        the normalised image, the paper, the ink contrast and stroke width.
 
     References
     ----------
@@ -64,6 +76,7 @@ class Preprocessed:
     centerline: np.ndarray
     samples: np.ndarray
     is_junction: np.ndarray
+    media: Media
 
 
 def scale_of(shape):
@@ -238,18 +251,48 @@ def preprocess(
     low=0.15,
     name="sketch",
 ):
-    """Run section 3.1 on one sketch.
+    """Run section 3.1 on one sketch, after bringing it to the paper's medium.
+
+    The sketch is first normalised (:func:`normalise_media`): the local paper
+    is divided out and the darkness divided by the sketch's own ink contrast
+    ``c``, so a typical stroke is black on white. The parameters below are
+    the values at the paper's medium, dark pen strokes about
+    :data:`PAPER_STROKE_WIDTH` = 4 px wide on ~500 px images (black ink,
+    ``c = 1``). For a sketch of ``max(h, w)`` pixels, scale
+    ``s = max(h, w) / 500``, with measured stroke width ``w`` px:
+
+    ========================  ==================================  ==========
+    parameter                 applied                             paper's
+    ========================  ==================================  ==========
+    filter sigma (RGF)        ``rgf_sigma_space * s``             4 px
+    centre-line blur          ``blur * s * f``                    1 px
+    hysteresis thresholds     ``high * c``, ``low * c`` of the    0.35, 0.15
+                              darkness against the paper
+    grid cell                 ``cell * s`` (the mesh's density)   10 px
+    ========================  ==================================  ==========
+
+    where ``f = max(1, w / (4 s))``: the centre-line blur follows the strokes
+    where they are wider than the paper's (soft pencil, marker), so that a
+    wide stroke has one ridge, and the image size otherwise. The hatching
+    filter keeps following the image: hatching is told from contours by its
+    spacing and length, not its width, and a wider filter merges the doubled
+    strokes of a soft sketch (measured on the generated sketches). On a sketch
+    in the paper's medium (dark pen on white paper) every value is the paper's.
 
     Parameters
     ----------
-    image : float32 (H, W)
-        Sketch in [0, 1], dark ink on white.
+    image : float32 (H, W) or (H, W, 3)
+        Sketch in [0, 1], ink darker than the paper (any colour of ink and
+        paper; the paper need not be white or evenly lit).
     cell : float
         Grid cell for the samples, in pixels at 500 px (paper: 10).
     rgf_sigma_space, rgf_sigma_color, rgf_iterations
-        Rolling guidance filter parameters (:func:`remove_hatching`).
+        Rolling guidance filter parameters (:func:`remove_hatching`) at the
+        paper's medium.
     blur, high, low
-        Centre-line extraction parameters (:func:`centerlines`).
+        Centre-line extraction parameters (:func:`centerlines`) at the
+        paper's medium; ``high`` and ``low`` are fractions of the ink
+        contrast.
     name : str
         How the sketch is named in errors.
 
@@ -262,26 +305,34 @@ def preprocess(
     InputError
         ``cell`` out of range.
     RegistrationError
-        Fewer than 3 samples: nothing to mesh.
+        The page is empty to the eye: no ink darker than the paper, strokes
+        no darker than the paper's grain (contrast below
+        :data:`MIN_SIGNAL_TO_NOISE` times its noise), or fewer than 3
+        samples (nothing to mesh). The message gives the measured ink
+        contrast, stroke width and noise, and what to change.
 
     References
     ----------
     .. [1] Arora et al., SketchSoup, 2017, section 3.1.
     """
     check_number(cell, "cell", low=1.0, high=200.0)
+    media = normalise_media(image)
+    if media.ink_share == 0.0 or media.signal_to_noise < MIN_SIGNAL_TO_NOISE:
+        _refuse(name, 0, media)
+    scale = scale_of(media.image.shape)
+    follow = max(1.0, media.stroke_width / (PAPER_STROKE_WIDTH * scale))
     filtered = remove_hatching(
-        image, sigma_space=rgf_sigma_space, sigma_color=rgf_sigma_color, iterations=rgf_iterations
+        media.image,
+        sigma_space=rgf_sigma_space,
+        sigma_color=rgf_sigma_color,
+        iterations=rgf_iterations,
     )
-    ink, line, points, _ = centerlines(filtered, blur=blur, high=high, low=low)
+    ink, line, points, _ = centerlines(filtered, blur=blur * follow, high=high, low=low)
     samples, junction, pick = sample_points(ink, line, cell=cell)
     # Strokes samples sit on the sub-pixel ridge; junctions stay where Harris put them.
     samples[~junction] = points[pick[~junction]]
     if len(samples) < 3:
-        raise RegistrationError(
-            f"{name} has only {len(samples)} point samples on its strokes after hatching removal "
-            "and thinning; at least 3 are needed to build a warping mesh (are the strokes "
-            "very faint? try a lower 'high' threshold)"
-        )
+        _refuse(name, len(samples), media)
     return Preprocessed(
         image=np.asarray(image, np.float32),
         filtered=filtered,
@@ -289,4 +340,26 @@ def preprocess(
         centerline=line,
         samples=samples,
         is_junction=junction,
+        media=media,
+    )
+
+
+def _refuse(name, count, media):
+    """Raise the error for a sketch that is empty to the eye, with its measures."""
+    if media.ink_share == 0.0:
+        advice = (
+            "no connected stroke is darker than the paper and its grain: is the page blank or "
+            "only noise, or light strokes on a dark page (invert it)?"
+        )
+    elif media.signal_to_noise < MIN_SIGNAL_TO_NOISE:
+        advice = (
+            f"the strokes are no darker than the paper's grain (contrast / noise = "
+            f"{media.signal_to_noise:.1f}, at least {MIN_SIGNAL_TO_NOISE:g} is needed): scan "
+            "or photograph the page with more light and less noise, or draw darker"
+        )
+    else:
+        advice = "draw more or longer strokes, or pass a larger image"
+    raise RegistrationError(
+        f"{name} has only {count} point samples on its strokes after hatching removal and "
+        f"thinning ({media.describe()}); at least 3 are needed to build a warping mesh: " + advice
     )

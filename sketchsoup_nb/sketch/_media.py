@@ -1,0 +1,229 @@
+"""Media normalisation before section 3.1: paper, ink level and stroke width.
+
+People draw with light pencil, ballpoint or felt pen, and scan or photograph
+the page: the paper is grey, tinted or unevenly lit, the ink is faint or
+coloured, the strokes are soft, thin or thick. Section 3.1's filters and
+thresholds are tuned to one medium (dark strokes a few pixels wide on white),
+so each sketch is first brought to that medium and measured:
+
+1. **Paper.** A high percentile of the intensity in blocks of about 1/16 of
+   the image, lifted to the median of each block's neighbours where it is
+   darker (so that blocks full of ink take the paper around them), smoothed
+   and brought back to full size: a local background that follows shading
+   and vignetting but not the strokes. The ink is its
+   relative darkness ``1 - image / paper`` (a multiplicative light model), so
+   grey, tinted and unevenly lit pages become white.
+2. **Ink contrast.** The median darkness of the stroke ridges (local maxima
+   of the darkness above the paper's noise): how dark a typical stroke is
+   against its paper. The normalised image divides the darkness by it, so a
+   typical stroke is black whatever drew it.
+3. **Stroke width.** Twice the median of the distance transform of the ink
+   (darker than half the contrast) on its medial axis, minus one: the
+   full width at half darkness of a typical stroke.
+
+Colour scans (blue pencil, red pen) keep their colour: the paper is
+estimated per channel and the ink is the largest relative darkness over the
+channels, so any ink that absorbs in some channel is ink.
+
+References
+----------
+.. [1] R. Arora, I. Darolia, V. P. Namboodiri, K. Singh, A. Bousseau,
+   "SketchSoup: Exploratory Ideation using Design Sketches", Computer
+   Graphics Forum 36(8), 2017, section 3.1 (the medium the pre-processing
+   is tuned to: design sketches in dark pen on white).
+"""
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .._validate import check_number
+
+__all__ = ["Media", "normalise_media"]
+
+#: Below this contrast against the paper's noise (ridge darkness over noise
+#: sigma) strokes are not told apart from the grain of the paper.
+MIN_SIGNAL_TO_NOISE = 3.0
+
+#: Fewest connected pixels darker than the grain that can be a stroke.
+MIN_STROKE_AREA = 6
+
+#: Darkness that counts as ink at all, even on a noiseless page.
+MIN_DARKNESS = 0.02
+
+
+@dataclass(frozen=True)
+class Media:
+    """One sketch brought to the medium section 3.1 is tuned to, and its measures.
+
+    Attributes
+    ----------
+    image : float32 (H, W)
+        White paper, dark ink, in [0, 1]: the darkness relative to the local
+        paper divided by :attr:`ink_contrast`, so a typical stroke is black.
+    paper : float32 (H, W)
+        The local paper (background) level, in the input's intensity units
+        (for a colour input, the luminance of the per-channel paper).
+    ink_contrast : float
+        Typical stroke darkness against the paper, 0 (no stroke found: a
+        blank page, or only grain) to 1 (black).
+    stroke_width : float
+        Typical stroke width in pixels (full width at half darkness); 0 when
+        there is no ink.
+    noise : float
+        Standard deviation of the paper's grain, in relative darkness.
+    ink_share : float
+        Share of the pixels that are ink (darker than half the contrast).
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, section 3.1.
+    """
+
+    image: np.ndarray
+    paper: np.ndarray
+    ink_contrast: float
+    stroke_width: float
+    noise: float
+    ink_share: float
+
+    @property
+    def signal_to_noise(self):
+        """Ink contrast over the paper's noise (inf on a noiseless page)."""
+        return self.ink_contrast / self.noise if self.noise > 0 else float("inf")
+
+    def describe(self):
+        """The measures in words, for messages.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> img = np.ones((64, 64), np.float32); img[20:23, 8:56] = 0.6
+        >>> normalise_media(img).describe()
+        'ink contrast 0.40 against the paper, stroke width 3.2 px, paper noise 0.000'
+        """
+        return (
+            f"ink contrast {self.ink_contrast:.2f} against the paper, stroke width "
+            f"{self.stroke_width:.1f} px, paper noise {self.noise:.3f}"
+        )
+
+
+def _paper(channel, block, percentile):
+    """Local paper level of one channel: block percentiles, closed, smoothed, upsampled."""
+    h, w = channel.shape
+    bh, bw = max(1, int(np.ceil(h / block))), max(1, int(np.ceil(w / block)))
+    pad = np.pad(channel, ((0, bh * block - h), (0, bw * block - w)), mode="edge")
+    tiles = pad.reshape(bh, block, bw, block).transpose(0, 2, 1, 3).reshape(bh, bw, -1)
+    level = np.percentile(tiles, percentile, axis=2).astype(np.float32)
+    # A block full of ink takes the median of its neighbours; a max would bias
+    # the paper towards the light on a shaded page.
+    level = np.maximum(level, cv2.medianBlur(level, 3))
+    # Reflected about the edge block, a linear shading stays unbiased there.
+    level = cv2.GaussianBlur(level, (0, 0), 1.0, borderType=cv2.BORDER_REFLECT_101)
+    # Block centres sit at (k + 0.5) * block; a linear resize to the padded size
+    # puts them there, then the padding is cut off.
+    full = cv2.resize(level, (bw * block, bh * block), interpolation=cv2.INTER_LINEAR)
+    return np.maximum(full[:h, :w], 1e-3)
+
+
+def _grey_and_darkness(image, block, percentile):
+    """Paper level (luminance units) and relative darkness (may be negative)."""
+    if image.ndim == 2:
+        paper = _paper(image, block, percentile)
+        return paper, 1.0 - image / paper
+    papers = np.stack([_paper(image[..., c], block, percentile) for c in range(3)], -1)
+    darkness = (1.0 - image[..., :3] / papers).max(axis=-1)
+    lum = papers @ np.array([0.299, 0.587, 0.114], np.float32)
+    return lum.astype(np.float32), darkness
+
+
+def normalise_media(image, *, paper_block=1 / 16, paper_percentile=90.0):
+    """Bring one sketch to white paper and black strokes, and measure its ink.
+
+    Parameters
+    ----------
+    image : float (H, W) or (H, W, 3)
+        The sketch in [0, 1], ink darker (or, in colour, more absorbing in
+        some channel) than the paper.
+    paper_block : float
+        Side of the blocks the paper is estimated in, as a fraction of the
+        image's longest side (at least 8 px). Larger than any stroke, smaller
+        than the light's variation across the page.
+    paper_percentile : float
+        Percentile of each block taken as its paper level: high, since
+        strokes cover a small share of a sketch.
+
+    Returns
+    -------
+    Media
+
+    Examples
+    --------
+    A grey, unevenly lit page with a faint stroke becomes a black stroke on
+    white:
+
+    >>> import numpy as np
+    >>> page = np.linspace(0.6, 0.9, 128, dtype=np.float32)[None, :].repeat(128, 0)
+    >>> page[60:63, 10:118] *= 0.7; page[20:100, 64:66] *= 0.7
+    >>> m = normalise_media(page)
+    >>> stroke, paper = m.image[61, 40], m.image[10, 40]
+    >>> round(m.ink_contrast, 2), round(float(stroke), 2), round(float(paper), 2)
+    (0.3, 0.0, 1.0)
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, section 3.1.
+    """
+    check_number(paper_block, "paper_block", low=0.01, high=1.0)
+    check_number(paper_percentile, "paper_percentile", low=50.0, high=100.0)
+    img = np.asarray(image, np.float32)
+    if img.ndim == 3 and img.shape[2] == 1:
+        img = img[..., 0]
+    h, w = img.shape[:2]
+    block = int(max(8, round(paper_block * max(h, w))))
+    paper, darkness = _grey_and_darkness(img, block, paper_percentile)
+    # Most pixels are paper: their median darkness is the paper estimate's bias
+    # (the percentile sits above the grain), their spread is the grain.
+    med = float(np.median(darkness))
+    darkness = (darkness - med) / (1.0 - med)
+    paper = paper * np.float32(1.0 - med)
+    noise = 1.4826 * float(np.median(np.abs(darkness)))
+    darkness = np.clip(darkness, 0.0, 1.0).astype(np.float32)
+    # Ink is darker than the grain and connected: isolated specks are grain.
+    dark = (darkness > max(MIN_DARKNESS, 4.0 * noise)).astype(np.uint8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(dark, connectivity=8)
+    big = stats[:, cv2.CC_STAT_AREA] >= MIN_STROKE_AREA
+    big[0] = False
+    ridge = big[labels] & (darkness >= cv2.dilate(darkness, np.ones((3, 3), np.uint8)))
+    if not ridge.any():
+        return Media(
+            image=np.ones((h, w), np.float32),
+            paper=paper,
+            ink_contrast=0.0,
+            stroke_width=0.0,
+            noise=noise,
+            ink_share=0.0,
+        )
+    # Noise, JPEG ringing and shading make faint ridges too; the strokes are the
+    # ridges darker than half the typical one: a fixed point, reached in a few
+    # steps from the darkest tenth, so that it settles on the strokes.
+    values = darkness[ridge]
+    contrast = float(np.percentile(values, 90))
+    for _ in range(8):
+        nxt = float(np.median(values[values > 0.5 * contrast]))
+        if abs(nxt - contrast) < 1e-4:
+            break
+        contrast = nxt
+    ink = darkness > 0.5 * contrast
+    axis = cv2.ximgproc.thinning(ink.astype(np.uint8) * 255) > 0
+    width = float(ink.sum()) / max(int(axis.sum()), 1)
+    out = 1.0 - np.clip(darkness / contrast, 0.0, 1.0)
+    return Media(
+        image=out.astype(np.float32),
+        paper=paper.astype(np.float32),
+        ink_contrast=contrast,
+        stroke_width=max(width, 0.0),
+        noise=noise,
+        ink_share=float(ink.mean()),
+    )
