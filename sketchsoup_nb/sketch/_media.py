@@ -17,9 +17,9 @@ so each sketch is first brought to that medium and measured:
    of the darkness above the paper's noise): how dark a typical stroke is
    against its paper. The normalised image divides the darkness by it, so a
    typical stroke is black whatever drew it.
-3. **Stroke width.** Twice the median of the distance transform of the ink
-   (darker than half the contrast) on its medial axis, minus one: the
-   full width at half darkness of a typical stroke.
+3. **Stroke width.** The area of the ink (darker than half the contrast)
+   over the length of its skeleton: the mean full width at half darkness of
+   the strokes.
 
 Colour scans (blue pencil, red pen) keep their colour: the paper is
 estimated per channel and the ink is the largest relative darkness over the
@@ -47,7 +47,7 @@ __all__ = ["Media", "normalise_media"]
 MIN_SIGNAL_TO_NOISE = 3.0
 
 #: Fewest connected pixels darker than the grain that can be a stroke.
-MIN_STROKE_AREA = 6
+MIN_STROKE_AREA = 4
 
 #: Darkness that counts as ink at all, even on a noiseless page.
 MIN_DARKNESS = 0.02
@@ -109,22 +109,61 @@ class Media:
         )
 
 
-def _paper(channel, block, percentile):
-    """Local paper level of one channel: block percentiles, closed, smoothed, upsampled."""
+def _tiles(channel, block):
+    """The channel cut into block x block tiles, (rows, cols, block * block); edges repeated."""
     h, w = channel.shape
     bh, bw = max(1, int(np.ceil(h / block))), max(1, int(np.ceil(w / block)))
     pad = np.pad(channel, ((0, bh * block - h), (0, bw * block - w)), mode="edge")
-    tiles = pad.reshape(bh, block, bw, block).transpose(0, 2, 1, 3).reshape(bh, bw, -1)
-    level = np.percentile(tiles, percentile, axis=2).astype(np.float32)
+    return pad.reshape(bh, block, bw, block).transpose(0, 2, 1, 3).reshape(bh, bw, -1)
+
+
+def _upsample(level, block, shape):
+    """Block levels to a smooth full-size field, the shading carried on to the edges."""
     # A block full of ink takes the median of its neighbours; a max would bias
     # the paper towards the light on a shaded page.
     level = np.maximum(level, cv2.medianBlur(level, 3))
     # Reflected about the edge block, a linear shading stays unbiased there.
     level = cv2.GaussianBlur(level, (0, 0), 1.0, borderType=cv2.BORDER_REFLECT_101)
     # Block centres sit at (k + 0.5) * block; a linear resize to the padded size
-    # puts them there, then the padding is cut off.
+    # puts them there. One more block on each side, extrapolated linearly, so
+    # that the shading goes on to the page's edges instead of levelling off.
+    pad = 1 if min(level.shape) > 1 else 0
+    if pad:
+        level = np.pad(level, 1, mode="reflect", reflect_type="odd")
+    bh, bw = level.shape
     full = cv2.resize(level, (bw * block, bh * block), interpolation=cv2.INTER_LINEAR)
-    return np.maximum(full[:h, :w], 1e-3)
+    top = pad * block
+    return np.maximum(full[top : top + shape[0], top : top + shape[1]], 1e-3)
+
+
+def _paper(channel, block, percentile):
+    """Local paper level of one channel, in two passes.
+
+    A high percentile of each block finds the paper under the strokes but
+    sits above its grain (by about 1.3 sigma at the 90th); the median of the
+    pixels that this first estimate calls paper does not.
+    """
+    tiles = _tiles(channel, block)
+    first = _upsample(
+        np.percentile(tiles, percentile, axis=2).astype(np.float32), block, channel.shape
+    )
+    r = channel - first
+    bias = float(np.median(r))
+    grain = 1.4826 * float(np.median(np.abs(r - bias)))
+    keep = _tiles(r >= bias - 3.0 * grain, block)
+    kept = np.where(keep, tiles, np.nan)
+    enough = keep.mean(axis=2) >= 0.25
+    level = np.percentile(tiles, percentile, axis=2) + bias
+    with np.errstate(all="ignore"):
+        level[enough] = np.nanmedian(kept[enough], axis=1)
+    return _upsample(level.astype(np.float32), block, channel.shape)
+
+
+def _length(line):
+    """Length in pixels of a one-pixel-thin line: half of its neighbour steps, diagonals sqrt 2."""
+    k = np.array([[np.sqrt(2), 1, np.sqrt(2)], [1, 0, 1], [np.sqrt(2), 1, np.sqrt(2)]], np.float32)
+    steps = cv2.filter2D(line.astype(np.float32), -1, k, borderType=cv2.BORDER_CONSTANT)
+    return 0.5 * float(steps[line].sum())
 
 
 def _grey_and_darkness(image, block, percentile):
@@ -217,7 +256,7 @@ def normalise_media(image, *, paper_block=1 / 16, paper_percentile=90.0):
         contrast = nxt
     ink = darkness > 0.5 * contrast
     axis = cv2.ximgproc.thinning(ink.astype(np.uint8) * 255) > 0
-    width = float(ink.sum()) / max(int(axis.sum()), 1)
+    width = float(ink.sum()) / max(_length(axis), 1.0)
     out = 1.0 - np.clip(darkness / contrast, 0.0, 1.0)
     return Media(
         image=out.astype(np.float32),
