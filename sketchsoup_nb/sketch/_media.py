@@ -3,20 +3,25 @@
 People draw with light pencil, ballpoint or felt pen, and scan or photograph
 the page: the paper is grey, tinted or unevenly lit, the ink is faint or
 coloured, the strokes are soft, thin or thick. Section 3.1's filters and
-thresholds are tuned to one medium (dark strokes a few pixels wide on white),
-so each sketch is first brought to that medium and measured:
+thresholds are tuned to one medium (dark pen strokes on white paper), so each
+sketch is first brought to that medium and measured:
 
 1. **Paper.** A high percentile of the intensity in blocks of about 1/16 of
    the image, lifted to the median of each block's neighbours where it is
    darker (so that blocks full of ink take the paper around them), smoothed
    and brought back to full size: a local background that follows shading
-   and vignetting but not the strokes. The ink is its
-   relative darkness ``1 - image / paper`` (a multiplicative light model), so
-   grey, tinted and unevenly lit pages become white.
+   and vignetting but not the strokes (two passes: the median of the pixels
+   the first estimate calls paper, so that the grain does not bias it). The
+   ink is its relative darkness ``1 - image / paper`` (a multiplicative light
+   model), so grey, tinted and unevenly lit pages become white.
 2. **Ink contrast.** The median darkness of the stroke ridges (local maxima
-   of the darkness above the paper's noise): how dark a typical stroke is
-   against its paper. The normalised image divides the darkness by it, so a
-   typical stroke is black whatever drew it.
+   of the darkness in connected ink above the paper's grain): how dark a
+   typical stroke is against its paper. Ink lighter than the medium's,
+   :data:`PAPER_INK_CONTRAST`, is darkened to it (pencil becomes pen); ink
+   as dark or darker is left as it is, so a sketch in dark pen on white comes
+   out exactly as it went in. Only the ink level is changed: a stroke that is
+   light because it is thin and blurred (a JPEG, a rescaled scan) keeps its
+   amount of ink.
 3. **Stroke width.** The area of the ink (darker than half the contrast)
    over the length of its skeleton: the mean full width at half darkness of
    the strokes.
@@ -46,6 +51,10 @@ __all__ = ["Media", "normalise_media"]
 #: sigma) strokes are not told apart from the grain of the paper.
 MIN_SIGNAL_TO_NOISE = 3.0
 
+#: Typical stroke darkness against the paper of the medium section 3.1 is
+#: tuned to (dark pen): lighter ink is darkened to it, darker ink left alone.
+PAPER_INK_CONTRAST = 0.6
+
 #: Fewest connected pixels darker than the grain that can be a stroke.
 MIN_STROKE_AREA = 4
 
@@ -61,7 +70,8 @@ class Media:
     ----------
     image : float32 (H, W)
         White paper, dark ink, in [0, 1]: the darkness relative to the local
-        paper divided by :attr:`ink_contrast`, so a typical stroke is black.
+        paper, scaled by ``max(1, reference_contrast / ink_contrast)`` so
+        that a typical stroke is at least as dark as the paper's medium.
     paper : float32 (H, W)
         The local paper (background) level, in the input's intensity units
         (for a colour input, the luminance of the per-channel paper).
@@ -101,7 +111,7 @@ class Media:
         >>> import numpy as np
         >>> img = np.ones((64, 64), np.float32); img[20:23, 8:56] = 0.6
         >>> normalise_media(img).describe()
-        'ink contrast 0.40 against the paper, stroke width 3.2 px, paper noise 0.000'
+        'ink contrast 0.40 against the paper, stroke width 3.3 px, paper noise 0.000'
         """
         return (
             f"ink contrast {self.ink_contrast:.2f} against the paper, stroke width "
@@ -177,14 +187,19 @@ def _grey_and_darkness(image, block, percentile):
     return lum.astype(np.float32), darkness
 
 
-def normalise_media(image, *, paper_block=1 / 16, paper_percentile=90.0):
-    """Bring one sketch to white paper and black strokes, and measure its ink.
+def normalise_media(
+    image, *, reference_contrast=PAPER_INK_CONTRAST, paper_block=1 / 16, paper_percentile=90.0
+):
+    """Bring one sketch to white paper and dark strokes, and measure its ink.
 
     Parameters
     ----------
     image : float (H, W) or (H, W, 3)
         The sketch in [0, 1], ink darker (or, in colour, more absorbing in
         some channel) than the paper.
+    reference_contrast : float
+        Typical stroke darkness that lighter ink is brought to (the paper's
+        medium, :data:`PAPER_INK_CONTRAST`); 1 makes a typical stroke black.
     paper_block : float
         Side of the blocks the paper is estimated in, as a fraction of the
         image's longest side (at least 8 px). Larger than any stroke, smaller
@@ -199,8 +214,8 @@ def normalise_media(image, *, paper_block=1 / 16, paper_percentile=90.0):
 
     Examples
     --------
-    A grey, unevenly lit page with a faint stroke becomes a black stroke on
-    white:
+    A grey, unevenly lit page with faint strokes (30 % darker than their
+    paper) becomes white paper with strokes as dark as the medium's (0.6):
 
     >>> import numpy as np
     >>> page = np.linspace(0.6, 0.9, 128, dtype=np.float32)[None, :].repeat(128, 0)
@@ -208,12 +223,13 @@ def normalise_media(image, *, paper_block=1 / 16, paper_percentile=90.0):
     >>> m = normalise_media(page)
     >>> stroke, paper = m.image[61, 40], m.image[10, 40]
     >>> round(m.ink_contrast, 2), round(float(stroke), 2), round(float(paper), 2)
-    (0.3, 0.0, 1.0)
+    (0.3, 0.4, 1.0)
 
     References
     ----------
     .. [1] Arora et al., SketchSoup, 2017, section 3.1.
     """
+    check_number(reference_contrast, "reference_contrast", low=0.05, high=1.0)
     check_number(paper_block, "paper_block", low=0.01, high=1.0)
     check_number(paper_percentile, "paper_percentile", low=50.0, high=100.0)
     img = np.asarray(image, np.float32)
@@ -257,7 +273,7 @@ def normalise_media(image, *, paper_block=1 / 16, paper_percentile=90.0):
     ink = darkness > 0.5 * contrast
     axis = cv2.ximgproc.thinning(ink.astype(np.uint8) * 255) > 0
     width = float(ink.sum()) / max(_length(axis), 1.0)
-    out = 1.0 - np.clip(darkness / contrast, 0.0, 1.0)
+    out = 1.0 - np.clip(darkness * max(1.0, reference_contrast / contrast), 0.0, 1.0)
     return Media(
         image=out.astype(np.float32),
         paper=paper.astype(np.float32),

@@ -31,7 +31,7 @@ import numpy as np
 
 from .._validate import check_number
 from ..errors import RegistrationError
-from ._media import MIN_SIGNAL_TO_NOISE, Media, normalise_media
+from ._media import MIN_SIGNAL_TO_NOISE, PAPER_INK_CONTRAST, Media, normalise_media
 
 #: The image size the paper's pixel parameters refer to.
 PAPER_SIZE = 500.0
@@ -254,24 +254,29 @@ def preprocess(
     """Run section 3.1 on one sketch, after bringing it to the paper's medium.
 
     The sketch is first normalised (:func:`normalise_media`): the local paper
-    is divided out and the darkness divided by the sketch's own ink contrast
-    ``c``, so a typical stroke is black on white. The parameters below are
-    the values at the paper's medium, dark pen strokes about
-    :data:`PAPER_STROKE_WIDTH` = 4 px wide on ~500 px images (black ink,
-    ``c = 1``). For a sketch of ``max(h, w)`` pixels, scale
-    ``s = max(h, w) / 500``, with measured stroke width ``w`` px:
+    is divided out, and ink lighter than the medium's is darkened to it, so
+    that the typical stroke of the normalised image is ``c' = max(c, 0.6)``
+    dark, ``c`` being the sketch's own ink contrast. The parameters below are
+    the values at the paper's medium: black pen strokes (``c' = 1``) up to
+    :data:`PAPER_STROKE_WIDTH` = 4 px wide on ~500 px images. For a sketch of
+    ``max(h, w)`` pixels, scale ``s = max(h, w) / 500``, with measured stroke
+    width ``w`` px:
 
     ========================  ==================================  ==========
     parameter                 applied                             paper's
     ========================  ==================================  ==========
     filter sigma (RGF)        ``rgf_sigma_space * s``             4 px
+    filter range sigma        ``rgf_sigma_color * c'``            0.05
     centre-line blur          ``blur * s * f``                    1 px
-    hysteresis thresholds     ``high * c``, ``low * c`` of the    0.35, 0.15
-                              darkness against the paper
+    hysteresis thresholds     ``high * c'``, ``low * c'`` of the  0.35, 0.15
+                              normalised darkness
     grid cell                 ``cell * s`` (the mesh's density)   10 px
     ========================  ==================================  ==========
 
-    where ``f = max(1, w / (4 s))``: the centre-line blur follows the strokes
+    Range sigma and thresholds scale with the ink, so pencil at 30 % of the
+    pen's darkness gives the pen's centre lines exactly (the bilateral steps
+    of the filter are linear in the ink when their range sigma is), and
+    ``f = max(1, w / (4 s))``: the centre-line blur follows the strokes
     where they are wider than the paper's (soft pencil, marker), so that a
     wide stroke has one ridge, and the image size otherwise. The hatching
     filter keeps following the image: hatching is told from contours by its
@@ -291,8 +296,8 @@ def preprocess(
         paper's medium.
     blur, high, low
         Centre-line extraction parameters (:func:`centerlines`) at the
-        paper's medium; ``high`` and ``low`` are fractions of the ink
-        contrast.
+        paper's medium; ``high`` and ``low`` are fractions of the typical
+        stroke darkness of the normalised image.
     name : str
         How the sketch is named in errors.
 
@@ -321,13 +326,18 @@ def preprocess(
         _refuse(name, 0, media)
     scale = scale_of(media.image.shape)
     follow = max(1.0, media.stroke_width / (PAPER_STROKE_WIDTH * scale))
+    # The typical stroke darkness of the normalised image: the range sigma and
+    # the thresholds are fractions of it, so lighter ink gives the same lines.
+    contrast = max(media.ink_contrast, PAPER_INK_CONTRAST)
     filtered = remove_hatching(
         media.image,
         sigma_space=rgf_sigma_space,
-        sigma_color=rgf_sigma_color,
+        sigma_color=rgf_sigma_color * contrast,
         iterations=rgf_iterations,
     )
-    ink, line, points, _ = centerlines(filtered, blur=blur * follow, high=high, low=low)
+    ink, line, points, _ = centerlines(
+        filtered, blur=blur * follow, high=high * contrast, low=low * contrast
+    )
     samples, junction, pick = sample_points(ink, line, cell=cell)
     # Strokes samples sit on the sub-pixel ridge; junctions stay where Harris put them.
     samples[~junction] = points[pick[~junction]]

@@ -8,6 +8,7 @@ from scipy.spatial import cKDTree
 import sketchsoup_nb as ss
 from sketchsoup_nb.errors import InputError, RegistrationError
 from sketchsoup_nb.sketch import Media, normalise_media, preprocess
+from sketchsoup_nb.sketch._media import PAPER_INK_CONTRAST
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +75,9 @@ def test_a_stroke_on_a_shaded_page_is_measured():
     assert m.stroke_width == pytest.approx(3.0, abs=0.6)
     assert np.abs(m.paper[~mask] / paper[~mask] - 1).max() < 0.05
     assert np.percentile(m.image[~mask], 1) > 0.95
-    assert np.median(m.image[mask]) < 0.05
+    # Lighter than the paper's medium: darkened to it, or to black if asked.
+    assert np.median(m.image[mask]) == pytest.approx(1.0 - PAPER_INK_CONTRAST, abs=0.02)
+    assert np.median(normalise_media(img, reference_contrast=1.0).image[mask]) < 0.05
 
 
 def test_coloured_ink_on_tinted_paper_is_ink():
@@ -88,7 +91,8 @@ def test_coloured_ink_on_tinted_paper_is_ink():
         m = normalise_media(rgb.astype(np.float32))
         assert m.ink_contrast > 0.3 and m.paper.shape == img.shape
         assert np.abs(m.image - img)[img == 1.0].max() < 0.05
-        assert np.median(m.image[img == 0.0]) < 0.05
+        typical = max(m.ink_contrast, PAPER_INK_CONTRAST)
+        assert 1.0 - np.median(m.image[img == 0.0]) == pytest.approx(typical, abs=0.02)
         pre = preprocess(rgb.astype(np.float32))
         np.testing.assert_array_equal(pre.centerline, preprocess(img).centerline)
 
