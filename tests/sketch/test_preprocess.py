@@ -8,6 +8,7 @@ from scipy.spatial import cKDTree
 import sketchsoup_nb as ss
 from sketchsoup_nb.errors import InputError, RegistrationError
 from sketchsoup_nb.sketch import (
+    Media,
     Preprocessed,
     centerlines,
     preprocess,
@@ -61,6 +62,9 @@ def test_preprocess_finds_the_strokes_of_a_generated_sketch(kind):
     assert pre.is_junction.any()
     for name in ("image", "filtered", "ink", "centerline"):
         assert getattr(pre, name).shape == data.images[0].shape
+    # Dark pen on white paper is the paper's medium: normalised, it is unchanged.
+    assert isinstance(pre.media, Media) and pre.media.ink_contrast > 0.6
+    np.testing.assert_allclose(pre.media.image, data.images[0], atol=1e-6)
 
 
 def test_samples_are_on_the_strokes_one_cell_apart():
@@ -127,12 +131,14 @@ def test_sample_points_takes_one_sample_per_occupied_cell():
 
 
 def test_a_blank_or_tiny_sketch_cannot_be_meshed():
-    with pytest.raises(RegistrationError, match="only 0 point samples"):
+    with pytest.raises(RegistrationError, match="only 0 point samples .*ink contrast 0.00"):
         preprocess(_canvas())
     dot = _canvas()
     cv2.circle(dot, (50, 50), 1, 0.0, -1)
-    with pytest.raises(RegistrationError, match="the dot has only 1 point samples"):
+    with pytest.raises(RegistrationError, match="the dot has only 1 point samples") as err:
         preprocess(dot, name="the dot")
+    assert "ink contrast 1.00 against the paper, stroke width" in str(err.value)
+    assert "draw more or longer strokes" in str(err.value)
 
 
 def test_cell_is_checked():
