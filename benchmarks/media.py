@@ -291,7 +291,9 @@ def main(argv=None):
         f"grey (ours: {'colour' if our_code.takes_colour else 'grey'}, old: "
         f"{'colour' if old_code.takes_colour else 'grey'}). Targets: 0 refusals, traced "
         f">= 0.95 in every medium. Blank: variants that `ss.load_sketches` refuses before "
-        f"preprocess (no ink darker than 0.5). Time for all variants: ours {t1 - t0:.1f} s, "
+        "preprocess (its darkest pixel less than 0.05 darker than its paper; before this "
+        "issue: no ink darker than 0.5, which refused every pencil, soft pencil and blue "
+        f"pencil variant). Time for all variants: ours {t1 - t0:.1f} s, "
         f"old {t2 - t1:.1f} s."
     )
     print(notes)

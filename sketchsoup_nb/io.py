@@ -329,7 +329,7 @@ def load_sketches(source, *, size=None, max_pixels=None, min_count=2):
     ------
     InputError
         A missing or empty folder, a bad file, a non-finite array, a blank
-        sketch (no ink darker than 0.5) or too few sketches. The message
+        sketch (no pixel 0.05 darker than its paper) or too few sketches. The message
         names the file or the list index.
 
     Examples
