@@ -79,6 +79,11 @@ class Preprocessed:
     media: Media
 
 
+#: Samples spanning less than this share of the page's longest side are a
+#: speck, which a person would call an empty page: nothing to mesh.
+MIN_STROKE_EXTENT = 0.05
+
+
 def scale_of(shape):
     """How much larger than the paper's ~500 px images this sketch is.
 
@@ -313,7 +318,9 @@ def preprocess(
         The page is empty to the eye: no ink darker than the paper, strokes
         no darker than the paper's grain (contrast below
         :data:`MIN_SIGNAL_TO_NOISE` times its noise), or fewer than 3
-        samples (nothing to mesh). The message gives the measured ink
+        samples, or samples within a speck (less than
+        :data:`MIN_STROKE_EXTENT` of the page): nothing to mesh. The message
+        gives the measured ink
         contrast, stroke width and noise, and what to change.
 
     References
@@ -343,6 +350,13 @@ def preprocess(
     samples[~junction] = points[pick[~junction]]
     if len(samples) < 3:
         _refuse(name, len(samples), media)
+    extent = float(np.ptp(samples, axis=0).max())
+    if extent < MIN_STROKE_EXTENT * max(media.image.shape):
+        raise RegistrationError(
+            f"{name}'s {len(samples)} point samples on its strokes span only {extent:.1f} px "
+            f"of a {max(media.image.shape)} px page ({media.describe()}), less than "
+            f"{MIN_STROKE_EXTENT:.0%} of it: a speck, not a drawing; draw the object larger"
+        )
     return Preprocessed(
         image=np.asarray(image, np.float32),
         filtered=filtered,

@@ -149,3 +149,11 @@ def test_cell_is_checked():
 def test_lengths_scale_with_the_image():
     assert PAPER_SIZE == 500.0
     assert scale_of((500, 250)) == 1.0 and scale_of((100, 1000)) == 2.0
+
+
+@pytest.mark.parametrize("shape", [(128, 128), (200, 300), (256, 256)])
+def test_a_speck_is_refused_with_its_extent(shape):
+    page = np.ones(shape, np.float32)
+    page[60:62, 60:62] = 0.0
+    with pytest.raises(RegistrationError, match=r"point samples.*span only \d\.\d px"):
+        preprocess(page, name="speck")
