@@ -6,7 +6,8 @@ Cases (issue 3):
   (b) real shoe sketches from ../shared/data/qmul_shoe_sketches deformed by
       known smooth warps of up to 6 % and 10 % of the image size, with strokes
       erased and hatching added, error at the ink pixels of the original;
-  (c) case (b) at 10 % with 4 correspondences given, as a user would click.
+  (c) case (b) at 10 % with 4 correspondences given, as a user would click,
+      also pair by pair beside the affine map of the 4 clicks alone.
 Then time and peak memory: 8 sketches of 256 px, 10 of 512 px.
 
     python benchmarks/registration.py [--shoes 10] [--quick]
@@ -92,10 +93,27 @@ def _shoe_pairs(n, amplitude):
     ]
 
 
+def clicks_affine(clicks, shape):
+    """The displacement field of the least-squares affine map of the clicks alone."""
+    c = np.asarray(clicks, np.float64)
+    m = np.linalg.lstsq(np.c_[c[:, :2], np.ones(len(c))], c[:, 2:], rcond=None)[0]
+    h, w = shape
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
+    grid = np.stack([xs, ys], -1)
+    return (grid @ m[:2] + m[2] - grid).astype(np.float32)
+
+
 def _clicks(pair, k=4):
-    """k well-spread ink points of the original and their true partners."""
+    """k well-spread ink points of the original and their true partners.
+
+    Only points whose partner lies on the canvas: a user clicks what both
+    sketches show.
+    """
     ys, xs = np.nonzero(pair.original < 0.5)
-    pts = np.stack([xs, ys], 1).astype(np.float64)
+    h, w = pair.original.shape
+    tx, ty = xs + pair.truth[ys, xs, 0], ys + pair.truth[ys, xs, 1]
+    inside = (tx >= 0) & (tx <= w - 1) & (ty >= 0) & (ty <= h - 1)
+    pts = np.stack([xs[inside], ys[inside]], 1).astype(np.float64)
     chosen = [pts[np.argmin(pts[:, 0] + pts[:, 1])]]
     for _ in range(k - 1):
         d = np.min(np.linalg.norm(pts[:, None] - np.array(chosen)[None], axis=2), 1)
@@ -106,7 +124,12 @@ def _clicks(pair, k=4):
 
 
 def case_deformed(n, amplitude, *, clicks=0):
-    errs = {name: [] for name in ["ours", *BASELINES]}
+    """Median errors and seconds over n shoe pairs, and the per-pair errors.
+
+    With clicks, the per-pair errors include "clicks' affine fit".
+    """
+    names = ["ours", *BASELINES] + (["clicks' affine fit"] if clicks else [])
+    errs = {name: [] for name in names}
     seconds = []
     for pair in _shoe_pairs(n, amplitude):
         corr = {(0, 1): _clicks(pair, clicks)} if clicks else None
@@ -116,7 +139,27 @@ def case_deformed(n, amplitude, *, clicks=0):
         errs["ours"].append(pair.registration_error(space.warp_field(0, 1)))
         for name, fn in BASELINES.items():
             errs[name].append(pair.registration_error(fn(pair.original, pair.deformed)))
-    return {k: float(np.median(v)) for k, v in errs.items()}, float(np.median(seconds))
+        if clicks:
+            field = clicks_affine(corr[(0, 1)], pair.original.shape)
+            errs["clicks' affine fit"].append(pair.registration_error(field))
+    medians = {k: float(np.median(v)) for k, v in errs.items()}
+    return medians, float(np.median(seconds)), errs
+
+
+def per_pair_table(errs):
+    """Case (c) pair by pair: ours, the clicks' affine fit, DIS, and a summary."""
+    ours, fit, dis = errs["ours"], errs["clicks' affine fit"], errs["DIS optical flow"]
+    lines = ["| pair | ours | clicks' affine fit | DIS |", "|---|---|---|---|"]
+    for k, row in enumerate(zip(ours, fit, dis, strict=True)):
+        lines.append(f"| {k} | " + " | ".join(f"{e:.2f}" for e in row) + " |")
+    below = sum(o < f for o, f in zip(ours, fit, strict=True))
+    lines += [
+        "",
+        f"Ours below the clicks' affine fit on {below} of {len(ours)} pairs; "
+        f"median of ours {np.median(ours):.2f} px (clicks' fit {np.median(fit):.2f}, "
+        f"DIS {np.median(dis):.2f}).",
+    ]
+    return lines
 
 
 def _timed_run(views, size):
@@ -153,12 +196,20 @@ def main(argv=None):
     print("\n".join(lines), flush=True)
     for kind, (errs, seconds) in case_multiview(kinds).items():
         row(f"(a) {kind}, 6 views 256 px, all pairs", errs, seconds)
+    pairs = []
     if SHOES.exists():
         for amp in (0.06, 0.10):
-            errs, seconds = case_deformed(n, amp)
+            errs, seconds, _ = case_deformed(n, amp)
             row(f"(b) {n} shoes, {amp:.0%} warp, automatic", errs, seconds)
-        errs, seconds = case_deformed(n, 0.10, clicks=4)
+        errs, seconds, per_pair = case_deformed(n, 0.10, clicks=4)
         row(f"(c) {n} shoes, 10% warp, 4 correspondences", errs, seconds)
+        pairs = [
+            "",
+            "Case (c) per pair (shoe k of the folder, seed k), median end-point error in pixels:",
+            "",
+            *per_pair_table(per_pair),
+        ]
+        print("\n".join(pairs), flush=True)
     else:
         print(f"(b), (c) skipped: {SHOES} is absent")
     timing = []
@@ -175,6 +226,7 @@ def main(argv=None):
         "(b, c) at the ink pixels of the original).",
         "",
         *lines,
+        *pairs,
         "",
         "| registration | time | peak memory (RSS) |",
         "|---|---|---|",

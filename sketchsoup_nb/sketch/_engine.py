@@ -43,13 +43,16 @@ from ._cycles import MAX_SKETCHES, all_confirmations, improve, scores_from
 from ._match import match_points, patch_descriptors, shape_contexts
 from ._preprocess import PAPER_SIZE, preprocess
 from ._refine import image_energy, ink_pyramid, refine_dense
-from ._warp import DenseInterpolator, MeshWarper, build_mesh
+from ._warp import DenseInterpolator, MeshWarper, build_mesh, fit_points
 
 __all__ = [
+    "CLICK_FIRST_LEVEL",
+    "CLICK_TOLERANCE",
     "HIGH_QUALITY",
     "MISSING_IN_OLD_FILES",
     "SAME_POINT",
     "USER_REFINE_WEIGHT",
+    "USER_REPLACES",
     "Engine",
     "RegistrationParams",
     "check_correspondences",
@@ -60,6 +63,18 @@ HIGH_QUALITY = 2
 
 #: User points of one sketch closer than this (pixels) are one point.
 SAME_POINT = 0.5
+
+#: A stroke sample closer than this many sample cells to a user point is
+#: replaced by the user point (one mesh vertex, not two on top of each other).
+USER_REPLACES = 0.25
+
+#: With user points, the refinement from their smooth map (:func:`fit_points`)
+#: starts at this level of ``refine_sigmas`` (0 is the coarsest).
+CLICK_FIRST_LEVEL = 1
+
+#: A refined warp must carry every user point within this many pixels of its
+#: partner; one that does not loses to any that does.
+CLICK_TOLERANCE = 1.0
 
 #: During the refinement a user match weighs this many times ``image_weight``,
 #: so that clicked points stay put against the (strong) image term too.
@@ -608,6 +623,21 @@ class Engine:
         """Keep the matches ``rows`` of i -> ``cols`` of j fixed (user matches)."""
         self.fixed[(i, j)] = (np.asarray(rows, np.int64), np.asarray(cols, np.int64))
 
+    def _clear_of(self, samples, user):
+        """Which stroke samples lie farther than :data:`USER_REPLACES` cells from every user point.
+
+        The others are replaced by the user point: a sample on (or next to)
+        a clicked point would be the same mesh vertex twice, and the
+        triangulation keeps only one of them, so the click could be lost.
+        """
+        keep = np.ones(len(samples), bool)
+        if len(user) and len(samples):
+            h, w = self.shape
+            r = USER_REPLACES * self.params.cell * max(h, w) / PAPER_SIZE
+            d2 = ((np.asarray(samples, np.float64)[:, None] - user[None]) ** 2).sum(-1)
+            keep = d2.min(1) > r * r
+        return keep
+
     def _preprocess(self, image, name):
         p = self.params
         return preprocess(
@@ -660,13 +690,14 @@ class Engine:
         users.transitive(n, self.eps_px)
         for s, p in enumerate(pre):
             extra = np.asarray(users.points[s], np.float64).reshape(-1, 2)
+            keep = self._clear_of(p.samples, extra)
             self._append(
                 sketches[s],
                 sketches.names[s],
                 p.filtered,
                 p.centerline,
-                np.concatenate([p.samples, extra], 0),
-                np.r_[p.is_junction, np.zeros(len(extra), bool)],
+                np.concatenate([p.samples[keep], extra], 0),
+                np.r_[p.is_junction[keep], np.zeros(len(extra), bool)],
                 len(extra),
             )
             bar.step(stage="describe and mesh")
@@ -736,18 +767,19 @@ class Engine:
                 d = np.hypot(*(samples - np.array(other, np.float32)).T)
                 extra.append(mine)
                 links.append((o, int(np.argmin(d))))
-        positions = np.concatenate([pre.samples, np.asarray(extra, np.float64).reshape(-1, 2)])
+        extra = np.asarray(extra, np.float64).reshape(-1, 2)
+        keep = self._clear_of(pre.samples, extra)
         self._append(
             img,
             f"sketch_{new}",
             pre.filtered,
             pre.centerline,
-            positions,
-            np.r_[pre.is_junction, np.zeros(len(extra), bool)],
+            np.concatenate([pre.samples[keep], extra]),
+            np.r_[pre.is_junction[keep], np.zeros(len(extra), bool)],
             len(extra),
         )
         bar.step(stage="describe and mesh")
-        base = len(pre.samples)
+        base = int(keep.sum())
         for o in range(new):
             rows = [base + k for k, (oo, _) in enumerate(links) if oo == o]
             cols = [q for oo, q in links if oo == o]
@@ -915,13 +947,24 @@ class Engine:
         # sketches that disagree): the match-warp result and no warp at all,
         # which wins when the drawings differ by a small smooth warp and shape
         # context confuses neighbouring strokes. Keep the better fit.
-        starts = [self.warped[(i, j)]]
+        starts = [(self.warped[(i, j)], 0)]
         matched = t >= 0
         confirmed = float((sc[matched] >= HIGH_QUALITY).mean()) if matched.any() else 0.0
         if p.refine_from_identity and confirmed < 0.5:
-            starts.append(self.meshes[i].vertices.copy())
+            starts.append((self.meshes[i].vertices.copy(), 0))
+        if fx is not None:
+            # With user points, also the smooth map of the clicks alone
+            # (fit_points), refined from the second level on: the clicks
+            # already align it coarsely, and the blurriest level can let
+            # strokes drawn in one sketch (or hatching) pull a refinement that
+            # started right into a wrong fit with a lower coarse energy. The
+            # finest level's energy tells which refinement converged.
+            clicked = fit_points(
+                self.positions[i][fx], self.positions[j][t[fx]], self.meshes[i].vertices
+            )
+            starts.append((clicked, CLICK_FIRST_LEVEL))
         best = None
-        for start in starts:
+        for start, first in starts:
             w = refine_dense(
                 self._warpers[i],
                 self._interps[i],
@@ -934,8 +977,14 @@ class Engine:
                 weight=p.image_weight,
                 relax=p.refine_relax,
                 damping=p.refine_damping,
+                first_level=first,
             )
             e = image_energy(self._interps[i], w, levels_i[-1], levels_j[-1])
-            if best is None or e < best[0]:
-                best = (e, w)
+            # A warp that lets go of a user point loses to one that keeps them.
+            miss = (
+                0.0 if fx is None else float(np.hypot(*(w[fx] - self.positions[j][t[fx]]).T).max())
+            )
+            key = (miss > CLICK_TOLERANCE, e)
+            if best is None or key < best[0]:
+                best = (key, w)
         self.warped[(i, j)] = best[1]

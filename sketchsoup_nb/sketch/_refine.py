@@ -236,6 +236,7 @@ def refine_dense(
     pixel_step=None,
     relax=1.0,
     damping=0.5,
+    first_level=0,
 ):
     """Coarse-to-fine Gauss-Newton refinement of one pair's warp.
 
@@ -261,6 +262,11 @@ def refine_dense(
         at the coarsest, geometrically in between.
     damping : float
         Levenberg-Marquardt damping (:func:`image_term`).
+    first_level : int
+        Start at this level (0, the coarsest, by default), with the weight
+        the schedule gives it: for a start that is already coarsely aligned
+        (by user correspondences), whose blurriest level would only let
+        strokes drawn in one sketch pull it away.
 
     Returns
     -------
@@ -274,6 +280,8 @@ def refine_dense(
     ids, targets, weights = constraints
     nl = len(sigmas)
     for li, (level_i, level_j, sigma) in enumerate(zip(levels_i, levels_j, sigmas, strict=True)):
+        if li < min(first_level, nl - 1):
+            continue
         gain = relax ** (li / max(1, nl - 1))
         for _ in range(steps):
             term = image_term(

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import scipy.sparse as sp
+from scipy.interpolate import RBFInterpolator
 from scipy.sparse.linalg import spsolve
 from scipy.spatial import Delaunay
 
@@ -138,6 +139,71 @@ def build_mesh(samples, shape, *, grid=None):
     )
     triangles = triangles[np.abs(area2) > 1e-9]
     return Mesh.from_triangles(vertices, triangles, len(samples), (h, w))
+
+
+#: Up to this many point pairs, :func:`fit_points` fits an affine map; beyond,
+#: a thin-plate spline (which passes through every pair).
+AFFINE_UP_TO = 4
+
+
+def _similarity(src, dst):
+    """Least-squares rotation, uniform scale and translation (a 2 x 3 matrix)."""
+    cs, cd = src.mean(0), dst.mean(0)
+    a, b = src - cs, dst - cd
+    den = max(float((a**2).sum()), 1e-12)
+    c = float((a * b).sum()) / den
+    s = float((a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum()) / den
+    m = np.array([[c, -s], [s, c]])
+    return np.c_[m, cd - m @ cs]
+
+
+def fit_points(src, dst, points):
+    """The smooth map of a few point pairs ``src -> dst``, applied to ``points``.
+
+    One pair gives a translation, two a similarity, three to
+    :data:`AFFINE_UP_TO` an affine map (least squares), more a thin-plate
+    spline with an affine part, which passes through every pair. Pairs that
+    do not fix an affine map (all on one line) give the similarity.
+
+    Parameters
+    ----------
+    src, dst : (K, 2) arrays
+        The pairs (x, y), K >= 1.
+    points : (N, 2) array
+        Where to evaluate the map.
+
+    Returns
+    -------
+    float64 (N, 2)
+
+    References
+    ----------
+    .. [1] F. L. Bookstein, "Principal Warps: Thin-Plate Splines and the
+       Decomposition of Deformations", IEEE TPAMI 11(6), 1989.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> src = np.array([[0.0, 0.0], [10.0, 0.0], [0.0, 10.0]])
+    >>> fit_points(src, src * 2 + 1, [[5.0, 5.0]]).tolist()
+    [[11.0, 11.0]]
+    """
+    src = np.asarray(src, np.float64).reshape(-1, 2)
+    dst = np.asarray(dst, np.float64).reshape(-1, 2)
+    points = np.asarray(points, np.float64).reshape(-1, 2)
+    if len(src) != len(dst) or len(src) == 0:
+        raise ValueError(f"fit_points needs as many targets as sources, at least one: {len(src)}")
+    if len(src) == 1:
+        return points + (dst[0] - src[0])
+    m = _similarity(src, dst)
+    spread = src - src.mean(0)
+    tol = 1e-6 * max(1.0, float(np.abs(spread).max()))
+    if len(src) >= 3 and np.linalg.matrix_rank(spread, tol=tol) == 2:
+        if len(src) > AFFINE_UP_TO:
+            spline = RBFInterpolator(src, dst, kernel="thin_plate_spline", degree=1)
+            return spline(points)
+        m = np.linalg.lstsq(np.c_[src, np.ones(len(src))], dst, rcond=None)[0].T
+    return points @ m[:, :2].T + m[:, 2]
 
 
 def _rot90(v):

@@ -301,3 +301,76 @@ def test_damaged_parameters_are_a_format_error(base, tmp_path, change, needle):
     _rewrite_params(path, params)
     with pytest.raises(FormatError, match=f"bad.npz.*{needle}"):
         SketchSpace.load(path)
+
+
+# -- user correspondences: the clicks' start and the clicked vertices (issue 14) -----------
+
+
+@pytest.fixture
+def first_levels(monkeypatch):
+    """The first_level of every refinement the engine runs."""
+    calls = []
+    real = _engine.refine_dense
+
+    def spy(*args, first_level=0, **kwargs):
+        calls.append(first_level)
+        return real(*args, first_level=first_level, **kwargs)
+
+    monkeypatch.setattr(_engine, "refine_dense", spy)
+    return calls
+
+
+def test_without_clicks_the_starts_are_as_before(views, first_levels):
+    register(views[:2], **QUICK)
+    # Two sketches: the match-warp result and no warp, per ordered pair.
+    assert first_levels == [0, 0, 0, 0]
+
+
+def test_clicks_add_their_smooth_map_as_a_start_past_the_coarsest_level(views, first_levels):
+    corr = {(0, 1): [(30, 30, 31, 32), (60, 35, 61, 36), (40, 70, 42, 71), (70, 70, 70, 72)]}
+    register(views[:2], corr, **QUICK)
+    # Per ordered pair: the match-warp result, no warp, and the clicks' map.
+    assert sorted(first_levels) == [0, 0, 0, 0] + [_engine.CLICK_FIRST_LEVEL] * 2
+
+
+def test_a_click_on_a_stroke_sample_stays_a_vertex_of_the_mesh(views):
+    """A click on top of a stroke sample replaces it: two vertices at one
+    place would leave one of them out of the triangulation, and the warp
+    would ignore that click."""
+    samples = ss.sketch.preprocess(views[0]).samples.astype(np.float64)
+    on = [samples[k] for k in (3, len(samples) // 2, len(samples) - 4)]
+    corr = {(0, 1): [(x, y, x + 1.5, y - 1.0) for x, y in on]}
+    space = register(views[:2], corr, **QUICK)
+    engine = Engine.from_space(space)
+    mesh = engine.meshes[0]
+    user = np.arange(engine.n_strokes[0], len(engine.positions[0]))
+    assert len(user) == 3
+    assert np.isin(user, mesh.triangles).all()
+    strokes = engine.positions[0][: engine.n_strokes[0]]
+    d = np.hypot(*(strokes[:, None] - np.array(on)[None]).T)
+    radius = _engine.USER_REPLACES * engine.params.cell * max(engine.shape) / 500.0
+    assert d.min() > radius
+    field = space.warp_field(0, 1)
+    for x, y, tx, ty in corr[(0, 1)]:
+        got = np.array([x, y]) + field[int(round(y)), int(round(x))]
+        assert np.hypot(*(got - (tx, ty))) < _engine.CLICK_TOLERANCE
+
+
+def test_the_clicks_smooth_map_by_their_number():
+    from sketchsoup_nb.sketch._warp import fit_points
+
+    rng = np.random.default_rng(1)
+    src = rng.uniform(0, 100, (7, 2))
+    bend = src + np.c_[3 * np.sin(src[:, 1] / 20), 2 * np.cos(src[:, 0] / 30)]
+    pts = rng.uniform(0, 100, (5, 2))
+    np.testing.assert_allclose(fit_points(src[:1], src[:1] + 2, pts), pts + 2)
+    # Two pairs: the similarity through both.
+    turn = np.array([[0.0, -1.0], [1.0, 0.0]])
+    np.testing.assert_allclose(fit_points(src[:2], src[:2] @ turn.T, src[:2]), src[:2] @ turn.T)
+    # Three or four: affine (exact for an affine map); collinear ones: similarity.
+    a = np.array([[1.1, 0.2], [-0.1, 0.9]])
+    np.testing.assert_allclose(fit_points(src[:4], src[:4] @ a.T + 5, pts), pts @ a.T + 5)
+    line = np.c_[np.arange(3.0), np.arange(3.0)]
+    np.testing.assert_allclose(fit_points(line, line + 1, pts), pts + 1)
+    # More: a thin-plate spline through every pair.
+    np.testing.assert_allclose(fit_points(src, bend, src), bend, atol=1e-6)

@@ -80,3 +80,40 @@ def test_relaxed_refinement_recovers_a_smooth_warp_better():
     # Measured: 0.45 px with a constant weight, 0.24 px relaxed.
     assert errs[30.0] < 0.7 * errs[1.0]
     assert errs[30.0] < 0.5
+
+
+def test_a_later_first_level_skips_the_coarse_levels(monkeypatch):
+    """first_level=1 runs the finer levels only, with the weights the whole
+    schedule gives them."""
+    from sketchsoup_nb.sketch import _refine
+
+    data = ss.datasets.synthetic_sketches("mug", views=2, seed=0, size=64)
+    mesh = build_mesh(np.random.default_rng(0).uniform(4, 60, (20, 2)), (64, 64), grid=16)
+    interp = DenseInterpolator(mesh)
+    sigmas = [4.0, 2.0, 1.0]
+    levels = [ink_pyramid(im, sigmas) for im in data.images]
+    seen = []
+    real = _refine.image_term
+
+    def spy(interp, warped, level_i, level_j, sigma, *, weight, **kwargs):
+        seen.append((sigma, weight))
+        return real(interp, warped, level_i, level_j, sigma, weight=weight, **kwargs)
+
+    monkeypatch.setattr(_refine, "image_term", spy)
+    warper = ss.sketch.MeshWarper(mesh)
+    none = (np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0))
+    for first in (0, 1):
+        seen.clear()
+        _refine.refine_dense(
+            warper,
+            interp,
+            mesh.vertices,
+            *levels,
+            sigmas,
+            none,
+            steps=1,
+            weight=10.0,
+            relax=4.0,
+            first_level=first,
+        )
+        assert seen == [(4.0, 10.0), (2.0, 20.0), (1.0, 40.0)][first:]
