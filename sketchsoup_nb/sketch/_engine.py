@@ -6,7 +6,9 @@ Pre-process every sketch (3.1), match the samples of every ordered pair
 re-description and re-matching of the low-quality samples against the warped
 sketch; last, a dense refinement of each warp on the ink itself
 (:mod:`._refine`, beyond the paper). User correspondences are made
-transitive, kept fixed and scored N - 2 (3.5).
+transitive, kept fixed and scored N - 2 (3.5); the smooth map of a pair's
+user points alone is one more start of its refinement, and a refined warp
+that lets go of a user point loses to one that keeps them.
 
 An :class:`Engine` holds what this needs per sketch (samples, shape
 contexts, patches, mesh and its warper) and per ordered pair (matches,

@@ -26,7 +26,7 @@ from scipy.interpolate import RBFInterpolator
 from scipy.sparse.linalg import spsolve
 from scipy.spatial import Delaunay
 
-from ..errors import RegistrationError
+from ..errors import InputError, RegistrationError
 
 #: A faint pull of every vertex toward its rest position, far weaker than
 #: any real term: it fixes the similarity gauge when there are fewer than
@@ -176,6 +176,11 @@ def fit_points(src, dst, points):
     -------
     float64 (N, 2)
 
+    Raises
+    ------
+    InputError
+        No pairs, or not as many targets as sources.
+
     References
     ----------
     .. [1] F. L. Bookstein, "Principal Warps: Thin-Plate Splines and the
@@ -192,7 +197,10 @@ def fit_points(src, dst, points):
     dst = np.asarray(dst, np.float64).reshape(-1, 2)
     points = np.asarray(points, np.float64).reshape(-1, 2)
     if len(src) != len(dst) or len(src) == 0:
-        raise ValueError(f"fit_points needs as many targets as sources, at least one: {len(src)}")
+        raise InputError(
+            f"fit_points needs one target per source and at least one pair; got {len(src)} "
+            f"sources and {len(dst)} targets"
+        )
     if len(src) == 1:
         return points + (dst[0] - src[0])
     m = _similarity(src, dst)
