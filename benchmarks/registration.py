@@ -10,7 +10,7 @@ Cases (issue 3):
       also pair by pair beside the affine map of the 4 clicks alone.
 Then time and peak memory: 8 sketches of 256 px, 10 of 512 px.
 
-    python benchmarks/registration.py [--shoes 10] [--quick]
+    python benchmarks/registration.py [--shoes 10] [--click-shoes 30] [--quick]
 
 Prints a table and writes it to benchmarks/RESULTS.md (section "registration").
 """
@@ -177,9 +177,11 @@ def _timed_run(views, size):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--shoes", type=int, default=10, help="deformed shoe pairs per case")
+    ap.add_argument("--click-shoes", type=int, default=30, help="deformed shoe pairs for case (c)")
     ap.add_argument("--quick", action="store_true", help="fewer shoes, one multi-view kind")
     args = ap.parse_args(argv)
     n = 3 if args.quick else args.shoes
+    n_click = 3 if args.quick else args.click_shoes
     kinds = ["car"] if args.quick else ["mug", "car", "lamp"]
     methods = ["ours", *BASELINES]
     lines = [
@@ -201,8 +203,8 @@ def main(argv=None):
         for amp in (0.06, 0.10):
             errs, seconds, _ = case_deformed(n, amp)
             row(f"(b) {n} shoes, {amp:.0%} warp, automatic", errs, seconds)
-        errs, seconds, per_pair = case_deformed(n, 0.10, clicks=4)
-        row(f"(c) {n} shoes, 10% warp, 4 correspondences", errs, seconds)
+        errs, seconds, per_pair = case_deformed(n_click, 0.10, clicks=4)
+        row(f"(c) {n_click} shoes, 10% warp, 4 correspondences", errs, seconds)
         pairs = [
             "",
             "Case (c) per pair (shoe k of the folder, seed k), median end-point error in pixels:",
@@ -238,13 +240,20 @@ def main(argv=None):
 
 
 def _write_section(path, name, text):
-    """Replace the '## name' section of RESULTS.md (or append it)."""
+    """Replace the '## name' section of RESULTS.md where it is (or append it)."""
     old = path.read_text() if path.exists() else "# Benchmark results\n\n"
     parts = old.split("\n## ")
     head, sections = parts[0], parts[1:]
-    sections = [s for s in sections if not s.startswith(name + "\n")]
-    body = text[3:] if text.startswith("## ") else text
-    path.write_text("\n## ".join([head.rstrip() + "\n", *sections, body]).rstrip() + "\n")
+    body = (text[3:] if text.startswith("## ") else text).rstrip() + "\n"
+    out = []
+    for section in sections:
+        if not section.startswith(name + "\n"):
+            out.append(section)
+        elif body not in out:
+            out.append(body)
+    if body not in out:
+        out.append(body)
+    path.write_text("\n## ".join([head.rstrip() + "\n", *out]).rstrip() + "\n")
 
 
 if __name__ == "__main__":
