@@ -7,11 +7,13 @@ Ideation using Design Sketches*, Computer Graphics Forum 2017.
 from ._embed import DesignSpace, design_distances
 from ._engine import RegistrationParams, check_correspondences
 from ._match import chi2_cost, match_points, patch_descriptors, shape_contexts
+from ._media import Media, normalise_media
 from ._pictures import (
     correspondence_picture,
     embedding_picture,
     k_strip,
     match_picture,
+    media_sheet,
     mesh_picture,
     overlay_picture,
     warped_sketch,
@@ -31,6 +33,8 @@ __all__ = [
     "design_distances",
     "preprocess",
     "Preprocessed",
+    "normalise_media",
+    "Media",
     "remove_hatching",
     "centerlines",
     "sample_points",
@@ -50,4 +54,5 @@ __all__ = [
     "correspondence_picture",
     "embedding_picture",
     "k_strip",
+    "media_sheet",
 ]
