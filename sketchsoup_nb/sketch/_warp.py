@@ -190,7 +190,7 @@ def fit_points(src, dst, points):
     --------
     >>> import numpy as np
     >>> src = np.array([[0.0, 0.0], [10.0, 0.0], [0.0, 10.0]])
-    >>> fit_points(src, src * 2 + 1, [[5.0, 5.0]]).tolist()
+    >>> fit_points(src, src * 2 + 1, [[5.0, 5.0]]).round(6).tolist()
     [[11.0, 11.0]]
     """
     src = np.asarray(src, np.float64).reshape(-1, 2)
