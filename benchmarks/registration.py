@@ -103,26 +103,6 @@ def clicks_affine(clicks, shape):
     return (grid @ m[:2] + m[2] - grid).astype(np.float32)
 
 
-def _clicks(pair, k=4):
-    """k well-spread ink points of the original and their true partners.
-
-    Only points whose partner lies on the canvas: a user clicks what both
-    sketches show.
-    """
-    ys, xs = np.nonzero(pair.original < 0.5)
-    h, w = pair.original.shape
-    tx, ty = xs + pair.truth[ys, xs, 0], ys + pair.truth[ys, xs, 1]
-    inside = (tx >= 0) & (tx <= w - 1) & (ty >= 0) & (ty <= h - 1)
-    pts = np.stack([xs[inside], ys[inside]], 1).astype(np.float64)
-    chosen = [pts[np.argmin(pts[:, 0] + pts[:, 1])]]
-    for _ in range(k - 1):
-        d = np.min(np.linalg.norm(pts[:, None] - np.array(chosen)[None], axis=2), 1)
-        chosen.append(pts[np.argmax(d)])
-    chosen = np.array(chosen)
-    t = pair.truth[chosen[:, 1].astype(int), chosen[:, 0].astype(int)]
-    return [(x, y, x + dx, y + dy) for (x, y), (dx, dy) in zip(chosen, t, strict=True)]
-
-
 def case_deformed(n, amplitude, *, clicks=0):
     """Median errors and seconds over n shoe pairs, and the per-pair errors.
 
@@ -132,7 +112,7 @@ def case_deformed(n, amplitude, *, clicks=0):
     errs = {name: [] for name in names}
     seconds = []
     for pair in _shoe_pairs(n, amplitude):
-        corr = {(0, 1): _clicks(pair, clicks)} if clicks else None
+        corr = {(0, 1): pair.clicks(clicks)} if clicks else None
         t0 = time.perf_counter()
         space = ss.register([pair.original, pair.deformed], corr)
         seconds.append(time.perf_counter() - t0)

@@ -109,6 +109,38 @@ class DeformedPair:
         points = np.stack([xs, ys], 1).astype(np.float64)
         return endpoint_error(field, points, points + self.truth[ys, xs])
 
+    def clicks(self, k=4):
+        """k far-apart ink points of the original and their true partners, as a user clicks them.
+
+        The first is the ink point nearest the top-left corner; each next one
+        is the ink point farthest from those chosen. Only points whose
+        partner lies on the canvas are chosen: a user clicks what both
+        drawings show.
+
+        Parameters
+        ----------
+        k : int
+            How many clicks.
+
+        Returns
+        -------
+        list of (x, y, x', y')
+            In the form ``ss.register`` takes for one pair.
+        """
+        k = check_int(k, "k", low=1)
+        ys, xs = np.nonzero(self.original < INK_THRESHOLD)
+        h, w = self.original.shape
+        tx, ty = xs + self.truth[ys, xs, 0], ys + self.truth[ys, xs, 1]
+        inside = (tx >= 0) & (tx <= w - 1) & (ty >= 0) & (ty <= h - 1)
+        pts = np.stack([xs[inside], ys[inside]], 1).astype(np.float64)
+        chosen = [pts[np.argmin(pts[:, 0] + pts[:, 1])]]
+        for _ in range(k - 1):
+            d = np.min(np.linalg.norm(pts[:, None] - np.array(chosen)[None], axis=2), 1)
+            chosen.append(pts[np.argmax(d)])
+        chosen = np.array(chosen)
+        t = self.truth[chosen[:, 1].astype(int), chosen[:, 0].astype(int)]
+        return [(x, y, x + dx, y + dy) for (x, y), (dx, dy) in zip(chosen, t, strict=True)]
+
 
 def _smooth_field(shape, amplitude_px, rng, *, knots=4):
     """A smooth random displacement field with max magnitude ``amplitude_px``."""

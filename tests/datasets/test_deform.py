@@ -67,3 +67,21 @@ def test_endpoint_error_rounds_to_the_nearest_pixel_and_checks_shapes():
         endpoint_error(field, [[0, 0]], [[0, 0], [1, 1]])
     with pytest.raises(InputError, match="at least one point"):
         endpoint_error(field, np.zeros((0, 2)), np.zeros((0, 2)))
+
+
+@pytest.mark.parametrize("k", [1, 4, 7])
+def test_clicks_are_ink_points_spread_out_with_their_true_partners(sketch, k):
+    pair = deformed_pair(sketch, 0.10, seed=2)
+    clicks = np.array(pair.clicks(k))
+    h, w = sketch.shape
+    assert clicks.shape == (k, 4)
+    xs, ys = clicks[:, 0].astype(int), clicks[:, 1].astype(int)
+    assert (pair.original[ys, xs] < 0.5).all()
+    np.testing.assert_allclose(clicks[:, 2:] - clicks[:, :2], pair.truth[ys, xs])
+    assert (clicks[:, 2] >= 0).all() and (clicks[:, 2] <= w - 1).all()
+    assert (clicks[:, 3] >= 0).all() and (clicks[:, 3] <= h - 1).all()
+    if k > 1:
+        gaps = np.linalg.norm(clicks[:, None, :2] - clicks[None, :, :2], axis=2)
+        assert gaps[~np.eye(k, dtype=bool)].min() > 0.05 * max(h, w)
+    with pytest.raises(InputError, match="k"):
+        pair.clicks(0)

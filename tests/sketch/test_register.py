@@ -128,23 +128,6 @@ def test_progress_reports_every_stage(views):
 # -- user correspondences help (issue 14) ---------------------------------------------------
 
 
-def _spread_clicks(pair, k=4):
-    """k far-apart ink points of the original (first the top-left one) whose
-    true partners lie on the canvas, and those partners, as a user clicks them."""
-    ys, xs = np.nonzero(pair.original < 0.5)
-    h, w = pair.original.shape
-    tx, ty = xs + pair.truth[ys, xs, 0], ys + pair.truth[ys, xs, 1]
-    inside = (tx >= 0) & (tx <= w - 1) & (ty >= 0) & (ty <= h - 1)
-    pts = np.stack([xs[inside], ys[inside]], 1).astype(np.float64)
-    chosen = [pts[np.argmin(pts.sum(1))]]
-    for _ in range(k - 1):
-        d = np.min(np.linalg.norm(pts[:, None] - np.array(chosen)[None], axis=2), 1)
-        chosen.append(pts[np.argmax(d)])
-    chosen = np.array(chosen)
-    t = pair.truth[chosen[:, 1].astype(int), chosen[:, 0].astype(int)]
-    return [(x, y, x + dx, y + dy) for (x, y), (dx, dy) in zip(chosen, t, strict=True)]
-
-
 def _affine_of(clicks, shape):
     """The displacement field of the least-squares affine map of the clicks."""
     c = np.asarray(clicks, np.float64)
@@ -168,7 +151,7 @@ def _check_clicks_help(pair, clicks):
 def test_four_exact_clicks_beat_their_affine_fit_on_a_generated_sketch():
     image = ss.datasets.synthetic_sketches("car", views=2, seed=2, size=160).images[0]
     pair = ss.datasets.deformed_pair(image, 0.10, seed=3)
-    ours, fit = _check_clicks_help(pair, _spread_clicks(pair))
+    ours, fit = _check_clicks_help(pair, pair.clicks())
     assert ours < 0.5 * fit
     assert ours < 2.0
 
@@ -182,6 +165,6 @@ def test_four_exact_clicks_beat_their_affine_fit_on_real_shoes(shared, k):
     affine fit) and, for shoe 96, let go of a click lying on a stroke sample."""
     files = ss.io.list_images(shared("qmul_shoe_sketches"))
     pair = ss.datasets.deformed_pair(ss.read_image(files[k], mode="grey"), 0.10, seed=k)
-    ours, fit = _check_clicks_help(pair, _spread_clicks(pair))
+    ours, fit = _check_clicks_help(pair, pair.clicks())
     assert ours < fit
     assert ours < 2.0
