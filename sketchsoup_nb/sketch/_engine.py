@@ -961,9 +961,8 @@ class Engine:
             # strokes drawn in one sketch (or hatching) pull a refinement that
             # started right into a wrong fit with a lower coarse energy. The
             # finest level's energy tells which refinement converged.
-            clicked = fit_points(
-                self.positions[i][fx], self.positions[j][t[fx]], self.meshes[i].vertices
-            )
+            click_targets = self.positions[j][t[fx]]
+            clicked = fit_points(self.positions[i][fx], click_targets, self.meshes[i].vertices)
             starts.append((clicked, CLICK_FIRST_LEVEL))
         best = None
         for start, first in starts:
@@ -983,9 +982,7 @@ class Engine:
             )
             e = image_energy(self._interps[i], w, levels_i[-1], levels_j[-1])
             # A warp that lets go of a user point loses to one that keeps them.
-            miss = (
-                0.0 if fx is None else float(np.hypot(*(w[fx] - self.positions[j][t[fx]]).T).max())
-            )
+            miss = 0.0 if fx is None else float(np.hypot(*(w[fx] - click_targets).T).max())
             key = (miss > CLICK_TOLERANCE, e)
             if best is None or key < best[0]:
                 best = (key, w)
