@@ -11,7 +11,9 @@ Colour: in CIELAB, the (a, b) chroma of each inner image is mapped by the
 2 x 3 affine A that best takes its pixels' chroma to the chroma of the
 corresponding pixels of an end image (eq. 10), and its lightness L is
 matched to the end image's in mean and variance; the results from the first
-and from the last image are blended by position along the sequence.
+and from the last image are blended by position along the sequence, in LCh
+(:func:`mix_lab`: lightness, chroma magnitude and hue along the shorter arc
+apart), so that complementary end colours do not cancel to grey.
 """
 
 import cv2
@@ -29,6 +31,8 @@ __all__ = [
     "chroma_affine",
     "from_lab",
     "membrane_field",
+    "mix_lab",
+    "mix_rgb",
     "stabilise_colours",
     "to_lab",
     "transfer_colour",
@@ -156,6 +160,90 @@ def from_lab(lab):
     return to_uint8(rgb)
 
 
+#: Chroma magnitude (CIELAB units) below which a colour's hue is taken as
+#: undefined: mixing it with a coloured one keeps the other's hue.
+ACHROMATIC = 1.0
+
+
+def mix_lab(lab_a, lab_b, w):
+    """Mix two CIELAB colours in LCh: lightness, chroma magnitude and hue apart.
+
+    ``L = (1 - w) L_a + w L_b``, ``C = (1 - w) C_a + w C_b`` and the hue
+    turns from ``h_a`` to ``h_b`` along the shorter arc. Unlike a linear mix
+    of (a, b), whose chroma passes through 0 between complementary colours,
+    the chroma of the mix is never below the smaller of the two. A colour
+    of chroma under :data:`ACHROMATIC` takes the other's hue.
+
+    Parameters
+    ----------
+    lab_a, lab_b : array-like, (..., 3)
+        CIELAB colours (L in [0, 100]).
+    w : float or array-like broadcastable to (...)
+        Share of ``lab_b``, in [0, 1].
+
+    Returns
+    -------
+    ndarray of float32, (..., 3)
+
+    Examples
+    --------
+    Blue and a brownish orange, nearly opposite in hue: the linear mix is
+    almost grey, the LCh mix keeps its colour.
+
+    >>> import numpy as np
+    >>> blue, brown = np.array([40.0, 10.0, -45.0]), np.array([45.0, -8.0, 40.0])
+    >>> round(float(np.hypot(*((blue + brown) / 2)[1:])), 1)
+    2.7
+    >>> mid = mix_lab(blue, brown, 0.5)
+    >>> round(float(np.hypot(*mid[1:])), 1)
+    43.4
+
+    References
+    ----------
+    .. [1] Smooth image sequences paper, section 6.2 (colours carried from the
+       two end images and blended by position along the sequence).
+    """
+    a = np.asarray(lab_a, np.float64)
+    b = np.asarray(lab_b, np.float64)
+    w = np.asarray(w, np.float64)
+    ca, cb = np.hypot(a[..., 1], a[..., 2]), np.hypot(b[..., 1], b[..., 2])
+    ha, hb = np.arctan2(a[..., 2], a[..., 1]), np.arctan2(b[..., 2], b[..., 1])
+    ha = np.where(ca < ACHROMATIC, hb, ha)
+    hb = np.where(cb < ACHROMATIC, ha, hb)
+    turn = (hb - ha + np.pi) % (2 * np.pi) - np.pi
+    hue = ha + w * turn
+    chroma = (1 - w) * ca + w * cb
+    light = (1 - w) * a[..., 0] + w * b[..., 0]
+    return np.stack([light, chroma * np.cos(hue), chroma * np.sin(hue)], -1).astype(np.float32)
+
+
+def mix_rgb(rgb_a, rgb_b, w):
+    """:func:`mix_lab` for RGB colours given as floats in [0, 255].
+
+    Parameters
+    ----------
+    rgb_a, rgb_b : array-like, (K, 3)
+    w : float or array-like, (K,)
+        Share of ``rgb_b``.
+
+    Returns
+    -------
+    ndarray of float32, (K, 3), in [0, 255]
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> mix_rgb(np.array([[200.0, 0, 0]]), np.array([[200.0, 0, 0]]), 0.3).round()
+    array([[200.,   0.,   0.]], dtype=float32)
+    """
+    a = np.asarray(rgb_a, np.float32).reshape(-1, 1, 3) / UINT8_MAX
+    b = np.asarray(rgb_b, np.float32).reshape(-1, 1, 3) / UINT8_MAX
+    w = np.broadcast_to(np.asarray(w, np.float64), (a.shape[0],))[:, None]
+    lab = mix_lab(to_lab(a), to_lab(b), w)
+    rgb = cv2.cvtColor(lab, cv2.COLOR_Lab2RGB)
+    return (np.clip(rgb, 0.0, 1.0) * UINT8_MAX).reshape(-1, 3)
+
+
 def chroma_affine(source_ab, target_ab):
     """The 2 x 3 affine A minimising ``sum_k |v_s,k - A [v_t,k; 1]|^2`` (eq. 10).
 
@@ -253,8 +341,8 @@ def stabilise_colours(images, masks, contours, forward, backward, *, rng=0):
     For inner image k, a sample of its object's pixels is followed along the
     chain of dense consecutive correspondences to the first image and to the
     last; each end's colours are transferred to image k (eq. 10, L mean and
-    variance), and the two results are blended with weights
-    ``1 - k / (N - 1)`` and ``k / (N - 1)``.
+    variance), and the two results are mixed with the share ``k / (N - 1)``
+    of the last in LCh (:func:`mix_lab`).
 
     Parameters
     ----------
@@ -301,8 +389,8 @@ def stabilise_colours(images, masks, contours, forward, backward, *, rng=0):
             results.append(
                 transfer_lab(labs[end], labs[k], sxy[ok], txy[ok], masks[end], masks[k])
             )
-        w = k / (n - 1)
-        blended = (1 - w) * results[0] + w * results[1]
+        # In LCh, so that complementary end colours do not grey out the middle.
+        blended = mix_lab(results[0], results[1], k / (n - 1))
         im = images[k].copy()
         im[masks[k]] = from_lab(blended)[masks[k]]
         out.append(im)

@@ -1,16 +1,25 @@
 """Data-driven morphs along a smooth sequence (smooth-sequences paper, section 7.1).
 
-Each consecutive pair (k, k + 1) is triangulated once: the contour of image
-k (the constraint) and a grid of interior points, with Delaunay
-(``scipy.spatial``, BSD) and contour segments split until every one of them
-is an edge of the triangulation (a conforming Delaunay triangulation; the
-``triangle`` package is not used because its licence forbids commercial
-use); triangles outside the shape are dropped. The contour points go to
-their partners on image k + 1 and the interior points follow the membrane
-interpolation of the contour displacement. Frames between the two images
-move every vertex linearly and cross-dissolve the two textures, each
-warped by one affine map per triangle (a vectorised backward barycentric
-map and one ``cv2.remap``).
+Each consecutive pair (k, k + 1) is triangulated from both sides: on image
+k's shape towards k + 1 (the *forward* mesh) and on image k + 1's shape
+towards k (the *backward* mesh). A mesh is the shape's contour (the
+constraint), a grid of interior points and a ring of points just outside
+the contour, so that the anti-aliased rim of the silhouette moves with the
+shape; Delaunay (``scipy.spatial``, BSD) with contour segments split until
+every one of them is an edge of the triangulation (a conforming Delaunay
+triangulation; the ``triangle`` package is not used because its licence
+forbids commercial use). The contour points go to their partners and the
+other points follow the membrane interpolation of the contour displacement.
+
+A frame at time t moves every vertex linearly; each side warps its own
+image, colours and coverage (alpha, from the image's silhouette with a soft
+edge), by one affine map per triangle (a vectorised backward barycentric
+map and one ``cv2.remap``). The two sides are composited with premultiplied
+alpha and weights (1 - t, t), their colours mixed in LCh
+(``_appearance.mix_rgb``). A part that only one image has therefore fades
+(and shrinks towards its partner arc) instead of snapping in at t = 1, and
+no side ever samples the other image's background. The frames at t = 0 and
+t = 1 are the images themselves.
 
 Textures: ``"all"`` shows every image of the sequence (the N-step morph);
 ``"ends"`` carries only the two end images' textures along the chain of
@@ -26,13 +35,19 @@ from scipy.spatial import Delaunay
 from .._images import levels_to_uint8
 from .._validate import check_int
 from ..errors import InputError
+from ._appearance import mix_rgb
 
 __all__ = [
+    "Layer",
     "PairMesh",
+    "blend_layers",
     "fold_over_fraction",
+    "image_layer",
     "iter_morph",
+    "over_background",
     "pair_mesh",
     "render",
+    "render_side",
     "texture_anchors",
 ]
 
@@ -41,6 +56,16 @@ INTERIOR_POINTS = 200
 
 #: Rounds of splitting contour segments missing from the triangulation.
 CONFORM_ROUNDS = 6
+
+#: Width (px) of the band outside the silhouette that a pair mesh covers, so
+#: that the soft edge of the alpha (:data:`HARD_EDGE` + :data:`SOFT_EDGE`)
+#: is inside the mesh.
+RIM = 3.0
+
+#: The alpha of an image is 1 on its silhouette and up to ``HARD_EDGE`` px
+#: outside it (the image's own anti-aliased edge pixels), then falls
+#: linearly to 0 over ``SOFT_EDGE`` px.
+HARD_EDGE, SOFT_EDGE = 1.0, 1.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,17 +77,43 @@ class PairMesh:
     source, target : ndarray of float64, (V, 2)
         Vertex positions on the first and on the second image.
     triangles : ndarray of int, (T, 3)
-        Counter-clockwise on screen at the source (positive shoelace area in
-        image coordinates is not assumed; see :func:`fold_over_fraction`).
+        One orientation for all at the source, so that a fold is a change
+        of sign (see :func:`fold_over_fraction`).
+    core : ndarray of bool, (T,), optional
+        The triangles inside the shape's contour; the others cover the band
+        of :data:`RIM` px outside it. None: every triangle is inside.
     """
 
     source: np.ndarray
     target: np.ndarray
     triangles: np.ndarray
+    core: np.ndarray = None
 
     def at(self, t):
         """Vertex positions at time t in [0, 1] (linear motion)."""
         return (1.0 - t) * self.source + t * self.target
+
+    @property
+    def core_triangles(self):
+        """The triangles inside the contour, (T', 3)."""
+        return self.triangles if self.core is None else self.triangles[self.core]
+
+
+@dataclass(frozen=True, eq=False)
+class Layer:
+    """Colours and coverage of one image or one warped side of a frame.
+
+    Attributes
+    ----------
+    rgb : ndarray of float32, (H, W, 3)
+        Straight (not premultiplied) colour in [0, 255]; meaningless where
+        ``alpha`` is 0.
+    alpha : ndarray of float32, (H, W)
+        Coverage in [0, 1].
+    """
+
+    rgb: np.ndarray
+    alpha: np.ndarray
 
 
 def _signed_areas(v, tri):
@@ -91,7 +142,44 @@ def _edges(tri):
     return e
 
 
-def pair_mesh(contour, partners, mask, field, *, interior=INTERIOR_POINTS):
+def _at_pixels(image, pts):
+    rows = np.clip(np.rint(pts[:, 1]).astype(int), 0, image.shape[0] - 1)
+    cols = np.clip(np.rint(pts[:, 0]).astype(int), 0, image.shape[1] - 1)
+    return image[rows, cols]
+
+
+def _interior_points(mask, poly, interior):
+    """A square grid inside the shape, at least half a step from its edge, and the step."""
+    area = float(mask.sum())
+    if interior == 0 or area == 0:
+        return np.empty((0, 2)), max(2.0, np.sqrt(max(area, 4.0) / 16))
+    step = max(2.0, np.sqrt(area / interior))
+    dist = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, 3)[1:-1, 1:-1]
+    gx, gy = np.meshgrid(
+        np.arange(step / 2, mask.shape[1], step), np.arange(step / 2, mask.shape[0], step)
+    )
+    cand = np.column_stack([gx.ravel(), gy.ravel()])
+    inner = cand[_at_pixels(dist, cand) >= step / 2]
+    return inner[_inside_polygon(inner, poly)], step
+
+
+def _ring_points(mask, step, rim):
+    """Points on the outline of the silhouette grown by ``rim`` px, about ``step`` apart."""
+    if rim <= 0 or not mask.any():
+        return np.empty((0, 2))
+    size = 2 * int(np.ceil(rim)) + 1
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+    grown = cv2.dilate(mask.astype(np.uint8), disc)
+    outlines, _ = cv2.findContours(grown, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    pts = []
+    for c in outlines:
+        c = c[:, 0, :].astype(np.float64)
+        if len(c) >= 3:
+            pts.append(c[:: max(1, int(round(step)))])
+    return np.vstack(pts) if pts else np.empty((0, 2))
+
+
+def pair_mesh(contour, partners, mask, field, *, interior=INTERIOR_POINTS, rim=RIM):
     """Triangulate one shape, constrained by its contour, and map it onto the next.
 
     Parameters
@@ -101,17 +189,24 @@ def pair_mesh(contour, partners, mask, field, *, interior=INTERIOR_POINTS):
     partners : array-like, (M, 2)
         Each contour point's partner on the second image.
     mask : ndarray of bool, (H, W)
-        The shape (for the interior points).
+        The shape (for the interior and the ring points).
     field : callable
-        ``field(xy) -> xy'``, where interior points go (the membrane map,
-        ``_appearance.membrane_field``).
+        ``field(xy) -> xy'``, where interior and ring points go (the membrane
+        map, ``_appearance.membrane_field``).
     interior : int
         Interior points aimed at (a square grid inside the shape, kept at
         least half a grid step from the contour).
+    rim : float
+        Width (px) of the band outside the silhouette that the mesh also
+        covers (triangles outside the contour whose centroid is within
+        ``rim + 1`` px of the silhouette and no longer than 3 grid steps);
+        0 for the contour's inside only.
 
     Returns
     -------
     PairMesh
+        The contour points first (as given, then any split points), then the
+        interior points, then the ring.
 
     References
     ----------
@@ -121,56 +216,52 @@ def pair_mesh(contour, partners, mask, field, *, interior=INTERIOR_POINTS):
     interior = check_int(interior, "interior", low=0)
     poly = np.asarray(contour, np.float64)
     goal = np.asarray(partners, np.float64)
-    area = float(mask.sum())
-    inner = np.empty((0, 2))
-    if interior > 0 and area > 0:
-        step = max(2.0, np.sqrt(area / interior))
-        dist = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, 3)[1:-1, 1:-1]
-        ys = np.arange(step / 2, mask.shape[0], step)
-        xs = np.arange(step / 2, mask.shape[1], step)
-        gx, gy = np.meshgrid(xs, ys)
-        cand = np.column_stack([gx.ravel(), gy.ravel()])
-        ri, ci = np.rint(cand[:, 1]).astype(int), np.rint(cand[:, 0]).astype(int)
-        keep = (
-            dist[np.clip(ri, 0, mask.shape[0] - 1), np.clip(ci, 0, mask.shape[1] - 1)] >= step / 2
-        )
-        inner = cand[keep]
-        inner = inner[_inside_polygon(inner, poly)]
+    inner, step = _interior_points(mask, poly, interior)
+    ring = _ring_points(mask, step, rim)
+    if len(ring):
+        # Ring points closer than a step to the contour would make slivers.
+        near = np.min(np.hypot(*(ring[:, None] - poly[None]).transpose(2, 0, 1)), 1)
+        ring = ring[near >= 0.5 * min(step, rim)]
+    # The contour's points keep their indices; split points are appended, and
+    # ``order`` walks the (refined) polygon through them.
+    order = np.arange(len(poly))
     for _ in range(CONFORM_ROUNDS):
-        pts = np.vstack([poly, inner])
-        tri = Delaunay(pts).simplices
-        n = len(poly)
+        tri = Delaunay(np.vstack([poly, inner, ring])).simplices
+        n_poly = len(poly)
         have = {tuple(e) for e in _edges(tri)}
-        seg = np.column_stack([np.arange(n), (np.arange(n) + 1) % n])
+        seg = np.column_stack([order, np.roll(order, -1)])
         seg.sort(axis=1)
-        missing = np.array([tuple(s) not in have for s in seg])
+        missing = np.array([tuple(e) not in have for e in seg])
         if not missing.any():
             break
         # Split each missing segment at its midpoint (its partner: the midpoint
         # of the partners, as the arc-length rule would give).
-        new_poly, new_goal = [], []
-        for i in range(n):
-            new_poly.append(poly[i])
-            new_goal.append(goal[i])
-            if missing[i]:
-                j = (i + 1) % n
-                new_poly.append(0.5 * (poly[i] + poly[j]))
-                new_goal.append(0.5 * (goal[i] + goal[j]))
-        poly, goal = np.array(new_poly), np.array(new_goal)
-    pts = np.vstack([poly, inner])
+        i, j = order[missing], np.roll(order, -1)[missing]
+        mid = n_poly + np.arange(len(i))
+        poly = np.vstack([poly, 0.5 * (poly[i] + poly[j])])
+        goal = np.vstack([goal, 0.5 * (goal[i] + goal[j])])
+        order = np.insert(order, np.nonzero(missing)[0] + 1, mid)
+    pts = np.vstack([poly, inner, ring])
     tri = Delaunay(pts).simplices
+    tri = tri[np.abs(_signed_areas(pts, tri)) > 1e-9]
     centroids = pts[tri].mean(1)
-    keep = _inside_polygon(centroids, poly) & (np.abs(_signed_areas(pts, tri)) > 1e-9)
-    tri = tri[keep]
-    target = np.vstack([goal, field(inner) if len(inner) else np.empty((0, 2))])
+    core = _inside_polygon(centroids, poly[order])
+    keep = core
+    if len(ring):
+        outside = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 3)
+        longest = np.max(np.hypot(*(pts[tri] - pts[np.roll(tri, 1, 1)]).transpose(2, 0, 1)), 1)
+        keep = core | ((_at_pixels(outside, centroids) <= rim + 1) & (longest <= 3 * step))
+    tri, core = tri[keep], core[keep]
+    others = np.vstack([inner, ring])
+    target = np.vstack([goal, field(others) if len(others) else np.empty((0, 2))])
     # One orientation for every triangle at the source, so a fold is a sign change.
     flip = _signed_areas(pts, tri) < 0
     tri[flip] = tri[flip][:, [0, 2, 1]]
-    return PairMesh(source=pts, target=target, triangles=np.ascontiguousarray(tri))
+    return PairMesh(source=pts, target=target, triangles=np.ascontiguousarray(tri), core=core)
 
 
 def fold_over_fraction(mesh, t):
-    """Fraction of the mesh's triangles turned over (negative area) at time t.
+    """Fraction of the mesh's triangles inside the contour turned over at time t.
 
     Parameters
     ----------
@@ -181,10 +272,42 @@ def fold_over_fraction(mesh, t):
     Returns
     -------
     float
+        Over :attr:`PairMesh.core_triangles` (the band outside the contour
+        carries only the soft edge).
     """
-    if len(mesh.triangles) == 0:
+    tri = mesh.core_triangles
+    if len(tri) == 0:
         return 0.0
-    return float((_signed_areas(mesh.at(t), mesh.triangles) < 0).mean())
+    return float((_signed_areas(mesh.at(t), tri) < 0).mean())
+
+
+def image_layer(image, mask):
+    """An image as a layer: its pixels, and alpha from its silhouette with a soft edge.
+
+    Parameters
+    ----------
+    image : ndarray, (H, W, 3) uint8
+    mask : ndarray of bool, (H, W)
+
+    Returns
+    -------
+    Layer
+        Alpha 1 on the silhouette and up to :data:`HARD_EDGE` px outside it
+        (where the image's own edge pixels blend into the background), then
+        down to 0 over :data:`SOFT_EDGE` px.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> mask = np.zeros((9, 9), bool)
+    >>> mask[3:6, 3:6] = True
+    >>> layer = image_layer(np.zeros((9, 9, 3), np.uint8), mask)
+    >>> [round(float(a), 2) for a in layer.alpha[4, 4:]]
+    [1.0, 1.0, 1.0, 0.33, 0.0]
+    """
+    outside = cv2.distanceTransform((~np.asarray(mask, bool)).astype(np.uint8), cv2.DIST_L2, 5)
+    alpha = np.clip(1.0 - (outside - HARD_EDGE) / SOFT_EDGE, 0.0, 1.0)
+    return Layer(np.asarray(image, np.float32), alpha.astype(np.float32))
 
 
 def _affines(dst, src):
@@ -216,59 +339,112 @@ def _remap_points(image, mx, my, width=1024):
     return out.reshape(rows * width, -1)[:k]
 
 
-def render(mesh, t, texture_a, texture_b, weight_b, background):
-    """One frame: both textures warped to the mesh at time t and cross-dissolved.
+def render_side(mesh, t, layer):
+    """One side of a frame: ``layer`` (on the mesh's source) warped to the mesh at time t.
 
     Parameters
     ----------
     mesh : PairMesh
     t : float
         Geometry: the vertices sit at ``(1 - t) source + t target``.
-    texture_a, texture_b : ndarray, (H, W, 3) uint8
-        The images at the source and at the target of the mesh.
-    weight_b : float
-        Share of ``texture_b`` in the blend.
-    background : array-like, (3,)
-        Colour outside the shape.
+    layer : Layer
+        Colours and coverage at the mesh's source.
 
     Returns
     -------
-    ndarray of uint8, (H, W, 3)
+    Layer
+        Alpha 0 wherever the warped mesh does not reach.
+    """
+    h, w = layer.alpha.shape
+    rgb = np.zeros((h, w, 3), np.float32)
+    alpha = np.zeros((h, w), np.float32)
+    v = mesh.at(t)
+    tri = mesh.triangles
+    if len(tri) == 0:
+        return Layer(rgb, alpha)
+    lo = np.clip(np.floor(v.min(0)).astype(int) - 1, 0, [w - 1, h - 1])
+    hi = np.clip(np.ceil(v.max(0)).astype(int) + 2, 1, [w, h])
+    label = _labels(v - lo, tri, (hi[1] - lo[1], hi[0] - lo[0]))
+    rows, cols = np.nonzero(label >= 0)
+    if len(rows) == 0:
+        return Layer(rgb, alpha)
+    idx = label[rows, cols]
+    xs, ys = (cols + lo[0]).astype(np.float64), (rows + lo[1]).astype(np.float64)
+    m = _affines(v[tri], mesh.source[tri])[idx]
+    mx = (m[:, 0, 0] * xs + m[:, 0, 1] * ys + m[:, 0, 2]).astype(np.float32)
+    my = (m[:, 1, 0] * xs + m[:, 1, 1] * ys + m[:, 1, 2]).astype(np.float32)
+    rgba = _remap_points(np.dstack([layer.rgb, layer.alpha]), mx, my)
+    r, c = ys.astype(int), xs.astype(int)
+    rgb[r, c] = rgba[:, :3]
+    alpha[r, c] = rgba[:, 3]
+    return Layer(rgb, alpha)
+
+
+def blend_layers(layer_a, layer_b, w):
+    """Premultiplied-alpha mix of two layers with weights ``(1 - w, w)``.
+
+    ``alpha = (1 - w) alpha_a + w alpha_b``; where both cover, the colours mix
+    in LCh (``_appearance.mix_rgb``) with the share ``w alpha_b / alpha`` of
+    b, so that complementary colours do not grey out; where one covers, its
+    colour is kept as is and its coverage weighed.
+
+    Returns
+    -------
+    Layer
+    """
+    wa = (1.0 - w) * layer_a.alpha
+    wb = w * layer_b.alpha
+    alpha = wa + wb
+    share = np.divide(wb, alpha, out=np.zeros_like(alpha), where=alpha > 0)
+    rgb = np.where((share >= 1.0)[..., None], layer_b.rgb, layer_a.rgb)
+    both = (share > 0.0) & (share < 1.0)
+    if both.any():
+        rgb[both] = mix_rgb(layer_a.rgb[both], layer_b.rgb[both], share[both])
+    return Layer(rgb.astype(np.float32), alpha.astype(np.float32))
+
+
+def over_background(layer, background, *, rgba=False):
+    """The layer laid over a flat background colour, as uint8 RGB (or RGBA, alpha kept)."""
+    a = layer.alpha[..., None]
+    bg = np.asarray(background, np.float32).reshape(1, 1, 3)
+    rgb = levels_to_uint8(a * layer.rgb + (1.0 - a) * bg)
+    return _with_alpha(rgb, layer.alpha) if rgba else rgb
+
+
+def _with_alpha(rgb, alpha):
+    return np.dstack([rgb, levels_to_uint8(255.0 * alpha)])
+
+
+def render(meshes, t, layer_a, layer_b, background, *, rgba=False):
+    """One frame between two images: both sides warped to time t and composited.
+
+    Parameters
+    ----------
+    meshes : (PairMesh, PairMesh)
+        The pair's forward mesh (on image a's shape towards b) and backward
+        mesh (on b's shape towards a).
+    t : float
+        Time in [0, 1]: the geometry, and the weight of b.
+    layer_a, layer_b : Layer
+        The two images' colours and coverage (:func:`image_layer`).
+    background : array-like, (3,)
+        Colour where neither side covers.
+    rgba : bool
+        Also return the frame's coverage as a fourth channel (0-255).
+
+    Returns
+    -------
+    ndarray of uint8, (H, W, 3) or (H, W, 4)
 
     References
     ----------
     .. [1] Smooth image sequences paper, section 7.1 ("a simple
        triangulation-based linear morph").
     """
-    h, w = texture_a.shape[:2]
-    v = mesh.at(t)
-    tri = mesh.triangles
-    out = np.empty((h, w, 3), np.uint8)
-    out[:] = levels_to_uint8(np.asarray(background, np.float64))
-    if len(tri) == 0:
-        return out
-    lo = np.clip(np.floor(v.min(0)).astype(int) - 1, 0, [w - 1, h - 1])
-    hi = np.clip(np.ceil(v.max(0)).astype(int) + 2, 1, [w, h])
-    label = _labels(v - lo, tri, (hi[1] - lo[1], hi[0] - lo[0]))
-    rows, cols = np.nonzero(label >= 0)
-    if len(rows) == 0:
-        return out
-    idx = label[rows, cols]
-    xs, ys = (cols + lo[0]).astype(np.float64), (rows + lo[1]).astype(np.float64)
-    acc = np.zeros((len(rows), 3), np.float32)
-    for tex, share, src in (
-        (texture_a, 1.0 - weight_b, mesh.source),
-        (texture_b, weight_b, mesh.target),
-    ):
-        if share <= 0:
-            continue
-        m = _affines(v[tri], src[tri])[idx]
-        mx = (m[:, 0, 0] * xs + m[:, 0, 1] * ys + m[:, 0, 2]).astype(np.float32)
-        my = (m[:, 1, 0] * xs + m[:, 1, 1] * ys + m[:, 1, 2]).astype(np.float32)
-        warped = _remap_points(tex, mx, my)
-        acc += share * warped.astype(np.float32)
-    out[ys.astype(int), xs.astype(int)] = levels_to_uint8(acc)
-    return out
+    forward, backward = meshes
+    side_a = render_side(forward, t, layer_a)
+    side_b = render_side(backward, 1.0 - t, layer_b)
+    return over_background(blend_layers(side_a, side_b, t), background, rgba=rgba)
 
 
 def texture_anchors(textures, n):
@@ -289,40 +465,39 @@ def texture_anchors(textures, n):
     return np.unique(np.rint(np.linspace(0, n - 1, count)).astype(int))
 
 
-def _blend(a, b, w):
-    return levels_to_uint8((1 - w) * a.astype(np.float32) + w * b.astype(np.float32))
-
-
-def _segment_textures(images, meshes, backgrounds, lo, hi):
-    """Textures of images lo..hi carried from both anchors along the pair warps."""
-    ahead = [images[lo]]
+def _segment_layers(layers, meshes, lo, hi):
+    """Layers of images lo..hi: the anchors' carried along the pair warps from both sides."""
+    ahead = [layers[lo]]
     for k in range(lo, hi):
-        ahead.append(render(meshes(k), 1.0, ahead[-1], ahead[-1], 0.0, backgrounds[k + 1]))
-    behind = [images[hi]]
+        ahead.append(render_side(meshes(k)[0], 1.0, ahead[-1]))
+    behind = [layers[hi]]
     for k in range(hi - 1, lo - 1, -1):
-        behind.append(render(meshes(k), 0.0, behind[-1], behind[-1], 1.0, backgrounds[k]))
+        behind.append(render_side(meshes(k)[1], 1.0, behind[-1]))
     behind = behind[::-1]
-    out = []
-    for k in range(lo, hi + 1):
-        w = (k - lo) / (hi - lo)
-        out.append(_blend(ahead[k - lo], behind[k - lo], w))
+    out = [
+        blend_layers(ahead[k - lo], behind[k - lo], (k - lo) / (hi - lo))
+        for k in range(lo, hi + 1)
+    ]
     # The anchors themselves keep their own pixels.
-    out[0], out[-1] = images[lo], images[hi]
+    out[0], out[-1] = layers[lo], layers[hi]
     return out
 
 
-def iter_morph(images, meshes, backgrounds, *, steps=8, textures="all"):
+def iter_morph(images, masks, meshes, backgrounds, *, steps=8, textures="all", rgba=False):
     """Frames of the morph through a sequence, generated one at a time.
 
     Parameters
     ----------
     images : list of ndarray, (H, W, 3) uint8
+    masks : list of ndarray of bool, (H, W)
+        The images' silhouettes (their alpha, :func:`image_layer`).
     meshes : callable
-        ``meshes(k) -> PairMesh`` of pair (k, k + 1) (built once, cached by
-        the caller).
+        ``meshes(k) -> (forward, backward)``, the two PairMesh of pair
+        (k, k + 1) (built once, cached by the caller).
     backgrounds : array-like, (N, 3)
     steps : int
-        Frames per pair; frame ``k * steps`` is image k's texture.
+        Frames per pair; frame ``k * steps`` is image k itself when its
+        texture is shown (always for the anchors of ``textures``).
     textures : "all", "ends" or int
 
     Yields
@@ -337,20 +512,30 @@ def iter_morph(images, meshes, backgrounds, *, steps=8, textures="all"):
     steps = check_int(steps, "steps", low=1)
     n = len(images)
     anchors = texture_anchors(textures, n)
+    layers = {}
+
+    def layer(k):
+        if k not in layers:
+            layers[k] = image_layer(images[k], masks[k])
+        return layers[k]
+
     for lo, hi in zip(anchors[:-1], anchors[1:], strict=True):
-        tex = (
-            images[lo : hi + 1]
-            if hi - lo == 1
-            else _segment_textures(images, meshes, backgrounds, lo, hi)
-        )
+        if hi - lo == 1:
+            tex = [layer(lo), layer(hi)]
+        else:
+            tex = _segment_layers({k: layer(k) for k in (lo, hi)}, meshes, lo, hi)
         for k in range(lo, hi):
-            mesh = meshes(k)
+            pair = meshes(k)
             a, b = tex[k - lo], tex[k + 1 - lo]
-            yield a
+            if k == lo:
+                yield _with_alpha(images[k], a.alpha) if rgba else images[k]
+            else:
+                yield over_background(a, backgrounds[k], rgba=rgba)
             for i in range(1, steps):
                 t = i / steps
                 bg = (1 - t) * np.asarray(backgrounds[k], float) + t * np.asarray(
                     backgrounds[k + 1], float
                 )
-                yield render(mesh, t, a, b, t, bg)
-    yield images[-1]
+                yield render(pair, t, a, b, bg, rgba=rgba)
+        layers.pop(lo, None)
+    yield _with_alpha(images[-1], layer(n - 1).alpha) if rgba else images[-1]

@@ -576,16 +576,35 @@ class Sequence:
     # ------------------------------------------------------------------ morph
 
     def mesh(self, k):
-        """The triangulation of pair (k, k + 1) of the latest stage (built once)."""
+        """The forward triangulation of pair (k, k + 1): on image k's shape, towards k + 1."""
+        return self.meshes(k)[0]
+
+    def meshes(self, k):
+        """Both triangulations of pair (k, k + 1) of the latest stage (built once).
+
+        Returns
+        -------
+        (PairMesh, PairMesh)
+            On image k's shape towards k + 1 (the forward partners), and on
+            image k + 1's towards k (the backward partners).
+        """
         k = check_int(k, "k", low=0, high=len(self) - 2)
         if k not in self._meshes:
             st = self.stage
-            field = _appearance.membrane_field(st.images[0].shape, st.contours[k], st.forward[k])
-            self._meshes[k] = _morph.pair_mesh(st.contours[k], st.forward[k], st.masks[k], field)
+            shape = st.images[0].shape
+            self._meshes[k] = (
+                _two_sided_half(shape, st.contours[k], st.forward[k], st.masks[k]),
+                _two_sided_half(shape, st.contours[k + 1], st.backward[k], st.masks[k + 1]),
+            )
         return self._meshes[k]
 
-    def iter_frames(self, steps=8, textures="all"):
+    def iter_frames(self, steps=8, textures="all", *, rgba=False):
         """Frames of the data-driven morph through the sequence, one at a time (section 7.1).
+
+        Each pair is meshed from both sides (:meth:`meshes`); each side warps
+        its own image and silhouette, and the two are composited with
+        weights (1 - t, t), so a part that one image has and the other has
+        not fades in or out rather than snapping (``_morph`` explains).
 
         Parameters
         ----------
@@ -596,42 +615,58 @@ class Sequence:
             Whose textures are shown: every image (the N-step morph), only the
             two ends carried along the chain (the direct morph), or that many
             evenly chosen images.
+        rgba : bool
+            Yield RGBA frames: the fourth channel is the drawn object's
+            coverage, for laying the morph over another background.
 
         Yields
         ------
-        ndarray of uint8, (H, W, 3)
+        ndarray of uint8, (H, W, 3) or (H, W, 4)
             ``(N - 1) * steps + 1`` frames; pass the generator to
             ``io.save_animation`` to stream a long morph to the file.
         """
         steps = check_int(steps, "steps", low=1)
         _morph.texture_anchors(textures, len(self))
         return _morph.iter_morph(
-            self.images, self.mesh, self.backgrounds, steps=steps, textures=textures
+            self.images,
+            self.masks,
+            self.meshes,
+            self.backgrounds,
+            steps=steps,
+            textures=textures,
+            rgba=bool(rgba),
         )
 
-    def frames(self, steps=8, textures="all"):
+    def frames(self, steps=8, textures="all", *, rgba=False):
         """The morph's frames as a list; see :meth:`iter_frames`."""
-        return list(self.iter_frames(steps=steps, textures=textures))
+        return list(self.iter_frames(steps=steps, textures=textures, rgba=rgba))
 
     def direct_mesh(self):
-        """The triangulation of the direct morph from the first image to the last.
+        """The forward triangulation of the direct morph; see :meth:`direct_meshes`."""
+        return self.direct_meshes()[0]
+
+    def direct_meshes(self):
+        """Both triangulations of the direct morph from the first image to the last.
 
         The baseline of the paper's figure 8 (bottom row): one two-image
         triangulation morph from the end-to-end IDSC correspondence, ignoring
-        the images in between (built once).
+        the images in between (built once), rendered as the pair morphs are.
         """
         if "direct" not in self._meshes:
             st = self.stage
             kind = self.settings["kind"]
             a = descriptor(st.contours[0], st.masks[0], kind)
             b = descriptor(st.contours[-1], st.masks[-1], kind)
-            partners = match(a, b).full_correspondence()
-            field = _appearance.membrane_field(st.images[0].shape, st.contours[0], partners)
-            self._meshes["direct"] = _morph.pair_mesh(st.contours[0], partners, st.masks[0], field)
+            m = match(a, b)
+            shape = st.images[0].shape
+            self._meshes["direct"] = (
+                _two_sided_half(shape, st.contours[0], _partners(m), st.masks[0]),
+                _two_sided_half(shape, st.contours[-1], _partners(m, True), st.masks[-1]),
+            )
         return self._meshes["direct"]
 
     def direct_frames(self, steps=8):
-        """Frames of the direct two-image morph (see :meth:`direct_mesh`), for comparison.
+        """Frames of the direct two-image morph (see :meth:`direct_meshes`), for comparison.
 
         Returns
         -------
@@ -639,23 +674,28 @@ class Sequence:
             ``steps + 1`` frames from the first image to the last.
         """
         steps = check_int(steps, "steps", low=1)
-        mesh, a, b = self.direct_mesh(), self.images[0], self.images[-1]
+        meshes = self.direct_meshes()
+        a = _morph.image_layer(self.images[0], self.masks[0])
+        b = _morph.image_layer(self.images[-1], self.masks[-1])
         bg0, bg1 = self.backgrounds[0], self.backgrounds[-1]
-        frames = [a]
+        frames = [self.images[0]]
         for i in range(1, steps):
             t = i / steps
-            frames.append(_morph.render(mesh, t, a, b, t, (1 - t) * bg0 + t * bg1))
-        return frames + [b]
+            frames.append(_morph.render(meshes, t, a, b, (1 - t) * bg0 + t * bg1))
+        return frames + [self.images[-1]]
 
     def fold_over(self, steps=8, *, direct=False):
         """Fraction of triangles folded over in each in-between frame of the morph.
+
+        Over the triangles inside the contours of both sides of each pair
+        (the forward mesh at t, the backward one at 1 - t).
 
         Parameters
         ----------
         steps : int
             Frames per pair.
         direct : bool
-            Measure the direct two-image morph (:meth:`direct_mesh`) instead.
+            Measure the direct two-image morph (:meth:`direct_meshes`) instead.
 
         Returns
         -------
@@ -664,21 +704,33 @@ class Sequence:
         """
         steps = check_int(steps, "steps", low=2)
         if direct:
-            mesh = self.direct_mesh()
-            return np.array([_morph.fold_over_fraction(mesh, i / steps) for i in range(1, steps)])
-        return np.array(
-            [
-                _morph.fold_over_fraction(self.mesh(k), i / steps)
-                for k in range(len(self) - 1)
-                for i in range(1, steps)
-            ]
-        )
+            pairs = [self.direct_meshes()]
+        else:
+            pairs = [self.meshes(k) for k in range(len(self) - 1)]
+        return np.array([_folded(pair, i / steps) for pair in pairs for i in range(1, steps)])
 
     # ---------------------------------------------------------------- figures
 
     def before_after_figure(self, *, columns=8, cell=160, contours=True):
         """One row per stage, as the paper's figures 5-7; see ``_pictures.before_after_figure``."""
         return _pictures.before_after_figure(self, columns=columns, cell=cell, contours=contours)
+
+
+def _two_sided_half(shape, contour, partners, mask):
+    """One side of a pair morph: the mesh on ``mask``'s shape towards the partners."""
+    field = _appearance.membrane_field(shape, contour, partners)
+    return _morph.pair_mesh(contour, partners, mask, field)
+
+
+def _folded(pair, t):
+    """Share of the inside triangles of both sides of a pair turned over at time t."""
+    forward, backward = pair
+    counts = [len(forward.core_triangles), len(backward.core_triangles)]
+    if sum(counts) == 0:
+        return 0.0
+    folded = counts[0] * _morph.fold_over_fraction(forward, t)
+    folded += counts[1] * _morph.fold_over_fraction(backward, 1.0 - t)
+    return float(folded / sum(counts))
 
 
 def _match_chain(descs, bar=None):

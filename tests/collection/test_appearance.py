@@ -10,6 +10,7 @@ from sketchsoup_nb.collection._appearance import (
     chroma_affine,
     from_lab,
     membrane_field,
+    mix_lab,
     to_lab,
     transfer_colour,
 )
@@ -77,6 +78,49 @@ def test_stabilise_colour_lowers_the_chroma_jumps():
     # The backgrounds stay as they were.
     for before, after, m in zip(seq.images, out.images, out.masks, strict=True):
         np.testing.assert_array_equal(before[~m], after[~m])
+
+
+def test_lch_mix_keeps_the_chroma_of_complementary_colours():
+    rng = np.random.default_rng(4)
+    a = np.column_stack([rng.uniform(20, 80, 200), rng.uniform(-60, 60, (200, 2))])
+    b = np.column_stack([rng.uniform(20, 80, 200), -a[:, 1:] * rng.uniform(0.5, 1.5, (200, 1))])
+    ca, cb = np.hypot(*a[:, 1:].T), np.hypot(*b[:, 1:].T)
+    for w in np.linspace(0, 1, 11):
+        mix = mix_lab(a, b, w)
+        chroma = np.hypot(*mix[:, 1:].T)
+        assert (chroma >= np.minimum(ca, cb) - 1e-3).all()
+        np.testing.assert_allclose(mix[:, 0], (1 - w) * a[:, 0] + w * b[:, 0], atol=1e-3)
+    np.testing.assert_allclose(mix_lab(a, b, 0.0), a, atol=1e-3)
+    np.testing.assert_allclose(mix_lab(a, b, 1.0), b, atol=1e-3)
+    # The hue turns along the shorter arc: 350 deg to 10 deg passes through 0.
+    h = np.radians([350.0, 10.0])
+    mid = mix_lab(
+        [50, 40 * np.cos(h[0]), 40 * np.sin(h[0])], [50, 40 * np.cos(h[1]), 40 * np.sin(h[1])], 0.5
+    )
+    assert mid[1] > 39.9 and abs(mid[2]) < 1e-3
+
+
+def _flat_sequence(colours):
+    data = datasets.synthetic_silhouettes(len(colours), "fish", seed=2, size=96, dims=1)
+    rng = np.random.default_rng(0)
+    images = []
+    for m, c in zip(data.masks, colours, strict=True):
+        im = np.full(m.shape + (3,), 255, np.uint8)
+        # A little texture: flat two-colour images would be taken as binary masks.
+        im[m] = np.clip(np.asarray(c) + rng.normal(0, 6, (int(m.sum()), 3)), 0, 255)
+        images.append(im)
+    return Sequence.from_images(images, M=60).align()
+
+
+def test_stabilised_colours_do_not_grey_out_between_complementary_ends():
+    seq = _flat_sequence([(40, 70, 200), (120, 120, 120), (120, 120, 120), (170, 120, 30)])
+    out = seq.stabilise_colour()
+
+    def chroma(k):
+        return float(np.hypot(*to_lab(out.images[k])[out.masks[k]][:, 1:].mean(0)))
+
+    ends = min(chroma(0), chroma(-1))
+    assert all(chroma(k) >= ends - 1.0 for k in (1, 2))
 
 
 def test_colour_stabilisation_of_binary_masks_is_skipped_with_a_note():

@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 
 import sketchsoup_nb.datasets as datasets
+from sketchsoup_nb.collection._appearance import to_lab
 from sketchsoup_nb.collection._morph import (
     PairMesh,
     _edges,
     fold_over_fraction,
+    image_layer,
     pair_mesh,
     render,
     texture_anchors,
@@ -44,13 +46,107 @@ def test_frames_stream_from_a_generator():
     assert first.shape == _sequence().images[0].shape
 
 
-def test_rendered_frames_near_a_junction_look_like_the_image():
+def test_rendered_frames_at_both_ends_of_a_pair_are_the_images():
     seq = _sequence()
-    mesh = seq.mesh(1)
-    a, b = seq.images[1], seq.images[2]
-    frame = render(mesh, 0.0, a, b, 0.0, seq.backgrounds[1])
-    inside = seq.masks[1]
-    assert np.abs(frame[inside].astype(int) - a[inside]).mean() < 4.0
+    a = image_layer(seq.images[1], seq.masks[1])
+    b = image_layer(seq.images[2], seq.masks[2])
+    for t, image in ((0.0, seq.images[1]), (1.0, seq.images[2])):
+        frame = render(seq.meshes(1), t, a, b, seq.backgrounds[1 + int(t)])
+        # Every pixel, the silhouette's edge and the background included.
+        assert np.abs(frame.astype(int) - image).mean() < 1.0
+        assert np.abs(frame.astype(int) - image).max() <= 8
+
+
+def test_both_sides_of_a_pair_are_meshed_with_a_rim_outside_the_contour():
+    seq = _sequence()
+    forward, backward = seq.meshes(1)
+    assert seq.mesh(1) is forward
+    m = len(seq.contours[1])
+    assert np.allclose(forward.source[:m], seq.contours[1])
+    assert np.allclose(backward.source[:m], seq.contours[2])
+    assert np.allclose(backward.target[:m], seq.stage.backward[1])
+    # The soft edge of each image is inside its mesh: the mesh at its source
+    # covers every pixel the image's alpha covers.
+    for mesh, k in ((forward, 1), (backward, 2)):
+        layer = image_layer(seq.images[k], seq.masks[k])
+        from sketchsoup_nb.collection._morph import render_side
+
+        covered = render_side(mesh, 0.0, layer).alpha
+        assert np.abs(covered - layer.alpha).max() < 0.05
+        assert (~mesh.core).any() and mesh.core.any()
+
+
+def _pair(image_a, image_b):
+    return Sequence.from_images([image_a, image_b], M=60)
+
+
+def _canvas():
+    return np.full((96, 128, 3), 255, np.uint8)
+
+
+def _body(image, colour):
+    """A body with a head and a leg: no symmetry for the contour match to flip."""
+    image[34:66, 24:90] = colour
+    image[14:34, 24:44] = colour
+    image[66:84, 70:84] = colour
+    return image
+
+
+def test_an_extra_limb_fades_in_and_grows_over_the_pair():
+    a = _body(_canvas(), (120, 60, 30))
+    b = a.copy()
+    b[40:52, 90:118] = (120, 60, 30)  # the limb only b has
+    seq = _pair(a, b)
+    frames = seq.frames(steps=8, rgba=True)
+    limb = np.zeros((96, 128), bool)
+    limb[38:54, 93:120] = True
+    drawn = [float(f[..., 3][limb].sum()) for f in frames]
+    assert drawn[0] < 0.02 * drawn[-1]
+    assert (np.diff(drawn) >= 0).all(), drawn
+    # And the body is never thinned by it: full coverage in its middle.
+    assert all((f[40:56, 34:80, 3] == 255).all() for f in frames)
+
+
+def test_a_morph_of_an_image_to_itself_is_constant():
+    a = _canvas()
+    a[20:70, 30:100] = (40, 90, 160)
+    a[60:80, 40:52] = (200, 30, 30)
+    seq = _pair(a, a.copy())
+    for frame in seq.frames(steps=6):
+        assert np.abs(frame.astype(int) - a).max() <= 2
+
+
+def _holes(mask):
+    import cv2
+
+    _, label = cv2.connectedComponents((~mask).astype(np.uint8), connectivity=4)
+    border = np.unique(np.concatenate([label[0], label[-1], label[:, 0], label[:, -1]]))
+    return float(((~mask) & ~np.isin(label, border)).sum()) / max(int(mask.sum()), 1)
+
+
+def test_no_background_shows_inside_the_shapes_of_a_morph():
+    data = datasets.synthetic_silhouettes(5, "bottle", seed=3, size=112, dims=2)
+    seq = Sequence.from_images(data.images, M=60).align()
+    worst_image = max(_holes(m) for m in seq.masks)
+    for textures in ("all", "ends"):
+        for frame in seq.frames(steps=4, textures=textures, rgba=True):
+            assert _holes(frame[..., 3] > 127) <= worst_image + 0.001
+
+
+def _chroma(image, mask):
+    return float(np.hypot(*to_lab(image)[mask][:, 1:].mean(0)))
+
+
+def test_complementary_colours_keep_their_chroma_through_the_morph():
+    a = _body(_canvas(), (40, 70, 200))  # blue
+    b = _body(_canvas(), (170, 120, 30))  # brown-orange, nearly opposite in hue
+    seq = _pair(a, b)
+    ends = min(_chroma(a, seq.masks[0]), _chroma(b, seq.masks[1]))
+    inside = np.zeros((96, 128), bool)
+    inside[38:62, 30:84] = True
+    for textures in ("all", "ends"):
+        for frame in seq.frames(steps=8, textures=textures):
+            assert _chroma(frame, inside) >= ends - 1.0
 
 
 def _flat(masks, colours):
