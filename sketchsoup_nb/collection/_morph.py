@@ -105,15 +105,41 @@ class Layer:
 
     Attributes
     ----------
-    rgb : ndarray of float32, (H, W, 3)
-        Straight (not premultiplied) colour in [0, 255]; meaningless where
-        ``alpha`` is 0.
-    alpha : ndarray of float32, (H, W)
-        Coverage in [0, 1].
+    rgba : ndarray of float32, (H, W, 4)
+        Straight (not premultiplied) colour in [0, 255], meaningless where
+        the alpha is 0, and coverage in [0, 1].
+    box : (x0, y0, x1, y1)
+        Outside these columns ``x0:x1`` and rows ``y0:y1`` the alpha is 0
+        (the work of a frame is done inside it).
     """
 
-    rgb: np.ndarray
-    alpha: np.ndarray
+    rgba: np.ndarray
+    box: tuple
+
+    @property
+    def rgb(self):
+        """(H, W, 3) colour."""
+        return self.rgba[..., :3]
+
+    @property
+    def alpha(self):
+        """(H, W) coverage."""
+        return self.rgba[..., 3]
+
+
+def _box_of(alpha):
+    rows, cols = np.nonzero(alpha.any(1)), np.nonzero(alpha.any(0))
+    if len(rows[0]) == 0:
+        return (0, 0, 0, 0)
+    return (int(cols[0][0]), int(rows[0][0]), int(cols[0][-1]) + 1, int(rows[0][-1]) + 1)
+
+
+def _union(a, b):
+    if a[2] <= a[0] or a[3] <= a[1]:
+        return b
+    if b[2] <= b[0] or b[3] <= b[1]:
+        return a
+    return (min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3]))
 
 
 def _signed_areas(v, tri):
@@ -306,17 +332,30 @@ def image_layer(image, mask):
     [1.0, 1.0, 1.0, 0.33, 0.0]
     """
     outside = cv2.distanceTransform((~np.asarray(mask, bool)).astype(np.uint8), cv2.DIST_L2, 5)
-    alpha = np.clip(1.0 - (outside - HARD_EDGE) / SOFT_EDGE, 0.0, 1.0)
-    return Layer(np.asarray(image, np.float32), alpha.astype(np.float32))
+    alpha = np.clip(1.0 - (outside - HARD_EDGE) / SOFT_EDGE, 0.0, 1.0).astype(np.float32)
+    rgba = np.dstack([np.asarray(image, np.float32), alpha])
+    return Layer(rgba, _box_of(alpha > 0))
 
 
 def _affines(dst, src):
-    """Per-triangle 2 x 3 maps taking the (T, 3, 2) ``dst`` corners onto ``src``."""
+    """Per-triangle 2 x 3 maps taking the (T, 3, 2) ``dst`` corners onto ``src``.
+
+    The inverse of each corner matrix in closed form; a triangle collapsed
+    to a line or a point at ``dst`` (no pixel inside it) takes the
+    pseudo-inverse.
+    """
     ones = np.ones(dst.shape[:2] + (1,))
     d = np.concatenate([dst, ones], -1)  # (T, 3, 3): rows are corners
     s = np.concatenate([src, ones], -1)
+    det = np.linalg.det(d)
+    flat = np.abs(det) < 1e-9
+    inv = np.empty_like(d)
+    if (~flat).any():
+        inv[~flat] = np.linalg.inv(d[~flat])
+    if flat.any():
+        inv[flat] = np.linalg.pinv(d[flat])
     # Solve d @ X = s for X (3 x 3); the map is X^T's first two rows.
-    x = np.linalg.pinv(d) @ s
+    x = inv @ s
     return np.transpose(x, (0, 2, 1))[:, :2]
 
 
@@ -356,28 +395,24 @@ def render_side(mesh, t, layer):
         Alpha 0 wherever the warped mesh does not reach.
     """
     h, w = layer.alpha.shape
-    rgb = np.zeros((h, w, 3), np.float32)
-    alpha = np.zeros((h, w), np.float32)
+    rgba = np.zeros((h, w, 4), np.float32)
     v = mesh.at(t)
     tri = mesh.triangles
     if len(tri) == 0:
-        return Layer(rgb, alpha)
+        return Layer(rgba, (0, 0, 0, 0))
     lo = np.clip(np.floor(v.min(0)).astype(int) - 1, 0, [w - 1, h - 1])
     hi = np.clip(np.ceil(v.max(0)).astype(int) + 2, 1, [w, h])
     label = _labels(v - lo, tri, (hi[1] - lo[1], hi[0] - lo[0]))
     rows, cols = np.nonzero(label >= 0)
     if len(rows) == 0:
-        return Layer(rgb, alpha)
+        return Layer(rgba, (0, 0, 0, 0))
     idx = label[rows, cols]
     xs, ys = (cols + lo[0]).astype(np.float64), (rows + lo[1]).astype(np.float64)
     m = _affines(v[tri], mesh.source[tri])[idx]
     mx = (m[:, 0, 0] * xs + m[:, 0, 1] * ys + m[:, 0, 2]).astype(np.float32)
     my = (m[:, 1, 0] * xs + m[:, 1, 1] * ys + m[:, 1, 2]).astype(np.float32)
-    rgba = _remap_points(np.dstack([layer.rgb, layer.alpha]), mx, my)
-    r, c = ys.astype(int), xs.astype(int)
-    rgb[r, c] = rgba[:, :3]
-    alpha[r, c] = rgba[:, 3]
-    return Layer(rgb, alpha)
+    rgba[ys.astype(int), xs.astype(int)] = _remap_points(layer.rgba, mx, my)
+    return Layer(rgba, (int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1])))
 
 
 def blend_layers(layer_a, layer_b, w):
@@ -392,23 +427,36 @@ def blend_layers(layer_a, layer_b, w):
     -------
     Layer
     """
-    wa = (1.0 - w) * layer_a.alpha
-    wb = w * layer_b.alpha
+    x0, y0, x1, y1 = box = _union(layer_a.box, layer_b.box)
+    out = np.zeros_like(layer_a.rgba)
+    a, b = layer_a.rgba[y0:y1, x0:x1], layer_b.rgba[y0:y1, x0:x1]
+    wa, wb = (1.0 - w) * a[..., 3], w * b[..., 3]
     alpha = wa + wb
     share = np.divide(wb, alpha, out=np.zeros_like(alpha), where=alpha > 0)
-    rgb = np.where((share >= 1.0)[..., None], layer_b.rgb, layer_a.rgb)
+    crop = out[y0:y1, x0:x1]
+    crop[..., :3] = np.where((share >= 1.0)[..., None], b[..., :3], a[..., :3])
     both = (share > 0.0) & (share < 1.0)
     if both.any():
-        rgb[both] = mix_rgb(layer_a.rgb[both], layer_b.rgb[both], share[both])
-    return Layer(rgb.astype(np.float32), alpha.astype(np.float32))
+        crop[both, :3] = mix_rgb(a[both, :3], b[both, :3], share[both])
+    crop[..., 3] = alpha
+    return Layer(out, box)
 
 
 def over_background(layer, background, *, rgba=False):
     """The layer laid over a flat background colour, as uint8 RGB (or RGBA, alpha kept)."""
-    a = layer.alpha[..., None]
+    h, w = layer.alpha.shape
+    x0, y0, x1, y1 = layer.box
+    out = np.empty((h, w, 4 if rgba else 3), np.uint8)
+    out[..., :3] = levels_to_uint8(np.asarray(background, np.float64))
+    if rgba:
+        out[..., 3] = 0
+    crop = layer.rgba[y0:y1, x0:x1]
+    a = crop[..., 3:]
     bg = np.asarray(background, np.float32).reshape(1, 1, 3)
-    rgb = levels_to_uint8(a * layer.rgb + (1.0 - a) * bg)
-    return _with_alpha(rgb, layer.alpha) if rgba else rgb
+    out[y0:y1, x0:x1, :3] = levels_to_uint8(a * crop[..., :3] + (1.0 - a) * bg)
+    if rgba:
+        out[y0:y1, x0:x1, 3] = levels_to_uint8(255.0 * crop[..., 3])
+    return out
 
 
 def _with_alpha(rgb, alpha):
