@@ -15,6 +15,7 @@ from ._graph import knn_graph, triplet_energies
 from ._morph import texture_anchors
 from ._paths import LineGraph, explore, line_graph, path_energy, smooth_path, smooth_tour
 from ._pictures import graph_picture
+from ._quality import chroma_magnitudes, enclosed_background, frame_masks, popping
 from ._sequence import Sequence, trajectory_energy
 from ._smoothness import LAMBDA, smoothness_energy
 
@@ -24,11 +25,15 @@ __all__ = [
     "LineGraph",
     "Sequence",
     "trajectory_energy",
+    "chroma_magnitudes",
+    "enclosed_background",
     "explore",
+    "frame_masks",
     "graph_picture",
     "knn_graph",
     "line_graph",
     "path_energy",
+    "popping",
     "smooth_path",
     "smooth_tour",
     "smoothness_energy",
