@@ -156,7 +156,10 @@ def popping(masks, steps):
             f"steps={steps}"
         )
     areas = np.array([m.sum() for m in masks], np.float64)
-    xor = np.array([np.logical_xor(a, b).sum() for a, b in zip(masks, masks[1:])], np.float64)
+    xor = np.array(
+        [np.logical_xor(a, b).sum() for a, b in zip(masks[:-1], masks[1:], strict=True)],
+        np.float64,
+    )
     mean_area = 0.5 * (areas[:-1] + areas[1:])
     changes = np.divide(xor, mean_area, out=np.zeros_like(xor), where=mean_area > 0)
     per_pair = changes.reshape(-1, steps)
