@@ -18,10 +18,32 @@ has at least 4 images. For each sequence:
 
 Then the time per morph frame with the images scaled to 512 px.
 
-    python benchmarks/sequences.py [--pairs 20] [--subset 300] [--seed 0] [--write]
+Morph quality (issue 15), on the frames themselves (``collection.frame_masks``
+finds each frame's silhouette by the rule the sequence used on its images),
+for the textures ``"all"``, ``"ends"`` and 3:
 
-Prints a table; ``--write`` puts it in benchmarks/RESULTS.md (section
-"sequences"). Figures go to /tmp/sequences_*.png.
+- popping (``collection.popping``): the silhouette change between
+  consecutive frames (XOR area over the mean of the two areas) over the
+  median change of the same image pair, its maximum over each morph; the
+  median and the worst over the morphs (targets <= 2 and <= 3);
+- enclosed background (``collection.enclosed_background``) of the worst
+  frame against the worst sequence image of the same sequence (target: frame
+  <= image + 0.001);
+- chroma (horses): the mean CIELAB chroma magnitude of the object in each
+  frame; a sequence greys out when some in-between frame is more than 0.5
+  below the less saturated of the first and last frames;
+- ``Sequence.dewobble_report()`` (IoU of each de-wobbled mask with its
+  aligned mask, largest local stretch of the warp), when the method exists.
+
+A contact sheet of 24 consecutive frames (steps 8, textures "all") around
+images 1..3 of the first sequence of each data set goes to
+benchmarks/morph_sheet_<data>[_<tag>].png.
+
+    python benchmarks/sequences.py [--pairs 20] [--subset 300] [--seed 0] [--tag before] [--write]
+
+Prints the tables; ``--write`` puts them in benchmarks/RESULTS.md (sections
+"sequences" and "morph quality (issue 15)[, <tag>]"). Other figures go to
+/tmp/sequences_*.png.
 """
 
 import argparse
@@ -33,7 +55,13 @@ import cv2
 import numpy as np
 
 from sketchsoup_nb import io
-from sketchsoup_nb.collection import Collection
+from sketchsoup_nb.collection import (
+    Collection,
+    chroma_magnitudes,
+    enclosed_background,
+    frame_masks,
+    popping,
+)
 from sketchsoup_nb.collection._sequence import Sequence
 from sketchsoup_nb.errors import NoPathError
 
@@ -44,6 +72,16 @@ SETS = {
     "leaves (binary)": DATA / "leaves_uci100",
 }
 sys.path.insert(0, str(ROOT / "benchmarks"))
+
+#: The textures modes measured, as passed to ``Sequence.frames``.
+TEXTURES = ("all", "ends", 3)
+
+#: Issue 15's targets.
+POP_MEDIAN, POP_WORST, ENCLOSED_SLACK, CHROMA_SLACK = 2.0, 3.0, 0.001, 0.5
+IOU_MIN, STRETCH_MAX, MS_MAX = 0.95, 1.5, 50.0
+
+#: Contact sheet: frames, columns, cell side in pixels.
+SHEET_FRAMES, SHEET_COLUMNS, SHEET_CELL = 24, 8, 96
 
 
 def _collection(folder, subset, rng, cache):
@@ -78,6 +116,53 @@ def _pairs(coll, rng, count, min_length=4):
     return out
 
 
+def _frame_backgrounds(backgrounds, steps):
+    """The background colour of each morph frame: image k's blended into k + 1's over t."""
+    bgs = np.asarray(backgrounds, np.float64)
+    t = np.arange(steps)[:, None] / steps
+    out = [(1 - t) * bgs[k] + t * bgs[k + 1] for k in range(len(bgs) - 1)]
+    return np.concatenate([*out, bgs[-1:]])
+
+
+def _quality(seq, steps, textures, colour):
+    """The issue 15 measures of one morph; the frames too (for the contact sheet)."""
+    frames = seq.frames(steps=steps, textures=textures)
+    masks = frame_masks(frames, _frame_backgrounds(seq.backgrounds, steps))
+    worst, _ = popping(masks, steps)
+    images = frame_masks(seq.images, seq.backgrounds)
+    out = {
+        "pop": worst,
+        "enc_frame": max(enclosed_background(m) for m in masks),
+        "enc_image": max(enclosed_background(m) for m in images),
+    }
+    if colour:
+        chroma = chroma_magnitudes(frames, masks)
+        ends = min(chroma[0], chroma[-1])
+        out["dip"] = float(ends - np.nanmin(chroma[1:-1]))
+    return out, frames, masks
+
+
+def _sheet(frames, masks, steps):
+    """24 consecutive frames around images 1..3 (a junction in every row when it fits).
+
+    The frames are cropped to the box holding every one of their silhouettes
+    (plus a 4 % margin), so that the object fills the cells.
+    """
+    start = max(0, min(steps // 2, len(frames) - SHEET_FRAMES))
+    union = np.logical_or.reduce(masks[start : start + SHEET_FRAMES])
+    ys, xs = np.nonzero(union)
+    h, w = union.shape
+    pad = round(0.04 * max(h, w))
+    y0, y1 = max(0, ys.min() - pad), min(h, ys.max() + pad + 1)
+    x0, x1 = max(0, xs.min() - pad), min(w, xs.max() + pad + 1)
+    picked = [f[y0:y1, x0:x1] for f in frames[start : start + SHEET_FRAMES]]
+    labels = [
+        f"image {j // steps}" if j % steps == 0 else f"{j // steps}+{j % steps}/{steps}"
+        for j in range(start, start + len(picked))
+    ]
+    return io.contact_sheet(picked, columns=SHEET_COLUMNS, cell=SHEET_CELL, labels=labels)
+
+
 def _frame_timing(seq, size=512, steps=8, textures="all"):
     h, w = seq.images[0].shape[:2]
     s = size / max(h, w)
@@ -109,14 +194,21 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cache", default="/tmp/sketchsoup_sequences_bench")
     ap.add_argument("--write", action="store_true")
+    ap.add_argument(
+        "--tag",
+        default=None,
+        help='names the morph quality section ("morph quality (issue 15), TAG") and the sheets',
+    )
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
-    rows, timing, builds = [], [], []
+    rows, timing, builds, quality, wobble, sheets = [], [], [], [], [], []
     for label, folder in SETS.items():
         coll, build_s = _collection(folder, args.subset, rng, args.cache)
         builds.append((label, len(coll), build_s))
         keys = ("raw", "aligned", "dewobbled", "c0", "c1", "ours", "direct", "s", "n")
         stats = {k: [] for k in keys}
+        q = {mode: {"pop": [], "enc_frame": [], "enc_image": [], "dip": []} for mode in TEXTURES}
+        iou, stretch = [], []
         for n, ids in enumerate(_pairs(coll, rng, args.pairs)):
             t0 = time.perf_counter()
             out = coll.sequence(ids)
@@ -129,6 +221,28 @@ def main(argv=None):
                 stats["c1"].append(out.chroma_jumps("colour").mean())
             stats["ours"].append(float(out.fold_over(args.steps).mean()))
             stats["direct"].append(float(out.fold_over(args.steps, direct=True).mean()))
+            for mode in TEXTURES:
+                got, frames, masks = _quality(out, args.steps, mode, colour=not out.binary)
+                for key, value in got.items():
+                    q[mode][key].append(value)
+                if n == 0 and mode == "all":
+                    name = label.split()[0]
+                    path = (
+                        ROOT
+                        / "benchmarks"
+                        / (
+                            f"morph_sheet_{name}_{args.tag}.png"
+                            if args.tag
+                            else f"morph_sheet_{name}.png"
+                        )
+                    )
+                    io.save_image(path, _sheet(frames, masks, args.steps))
+                    sheets.append((label, path.name, len(ids)))
+                del frames, masks
+            if hasattr(out, "dewobble_report"):
+                report = out.dewobble_report()
+                iou.append(np.asarray(report["iou"], np.float64))
+                stretch.append(np.asarray(report["stretch"], np.float64))
             if n == 0:
                 tag = label.split()[0]
                 io.save_image(f"/tmp/sequences_{tag}_stages.png", out.before_after_figure())
@@ -149,10 +263,15 @@ def main(argv=None):
                 f"{label} #{n} ({len(ids)} images): energy {stats['raw'][-1]:.1f} / "
                 f"{stats['aligned'][-1]:.1f} / {stats['dewobbled'][-1]:.2f}, folds ours "
                 f"{stats['ours'][-1]:.4f} direct {stats['direct'][-1]:.4f}, "
-                f"{stats['s'][-1]:.1f} s",
+                f"{stats['s'][-1]:.1f} s; popping "
+                + " / ".join(f"{m}: {q[m]['pop'][-1]:.2f}" for m in TEXTURES)
+                + f", enclosed frame {q['all']['enc_frame'][-1]:.4f} image "
+                f"{q['all']['enc_image'][-1]:.4f}",
                 flush=True,
             )
         rows.append((label, stats))
+        quality.append((label, q))
+        wobble.append((label, iou, stretch))
         coll.close()
 
     def med(v):
@@ -208,11 +327,95 @@ def main(argv=None):
     lines += ["", f"Reproduce: `{cmd}`"]
     text = "\n".join(lines)
     print(text)
+    section = "morph quality (issue 15)" + (f", {args.tag}" if args.tag else "")
+    qtext = _quality_text(section, args, quality, wobble, timing, sheets, cmd)
+    print(qtext)
     if args.write:
         from registration import _write_section
 
         _write_section(ROOT / "benchmarks" / "RESULTS.md", "sequences", text)
+        _write_section(ROOT / "benchmarks" / "RESULTS.md", section, qtext)
     return 0
+
+
+def _fmt(v, spec=".3g"):
+    return "n/a" if v is None or not np.isfinite(v) else format(v, spec)
+
+
+def _quality_text(section, args, quality, wobble, timing, sheets, cmd):
+    """The morph quality section of RESULTS.md: one row per data set and textures mode."""
+    lines = [
+        f"## {section}",
+        "",
+        f"Issue 15, measured on the frames (steps = {args.steps}) of the same {args.pairs} "
+        f"sequences per data set as the section 'sequences' (subset {args.subset}, seed "
+        f"{args.seed}). Silhouettes: `collection.frame_masks` (the rule `Sequence.from_images` "
+        "applies to its images, relative to each frame's background). Popping: per morph, the "
+        "largest ratio of a silhouette change between consecutive frames (XOR area over the "
+        "mean of the two masks' areas) to the median change of its image pair; median and "
+        f"worst over the morphs (targets <= {POP_MEDIAN:g} and <= {POP_WORST:g}). Enclosed "
+        "background: background pixels not connected to the border over the foreground "
+        "area, the worst frame of each sequence against its worst sequence image (the images "
+        "are the baseline: median over the sequences, their ratio, and the sequences where "
+        f"frame <= image + {ENCLOSED_SLACK:g}). Chroma (horses): mean CIELAB chroma "
+        "magnitude of the object per frame; 'greys out' counts the sequences where an "
+        f"in-between frame is more than {CHROMA_SLACK:g} below the smaller of the first and "
+        "last frames' (target 0), 'dip' is the median of min(ends) - min(in-between).",
+        "",
+        "| data | textures | popping median | popping worst | pass | enclosed, worst frame "
+        "| worst image | frame / image | frame <= image + 0.001 | greys out | chroma dip |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for label, q in quality:
+        for mode in TEXTURES:
+            r = q[mode]
+            pop = np.asarray(r["pop"])
+            ef, ei = np.asarray(r["enc_frame"]), np.asarray(r["enc_image"])
+            ok = bool(len(pop)) and np.median(pop) <= POP_MEDIAN and pop.max() <= POP_WORST
+            within = int(np.sum(ef <= ei + ENCLOSED_SLACK))
+            ratio = np.median(ef) / np.median(ei) if np.median(ei) > 0 else np.inf
+            if r["dip"]:
+                dip = np.asarray(r["dip"])
+                grey = f"{int(np.sum(dip > CHROMA_SLACK))}/{len(dip)}"
+                dip_s = _fmt(float(np.median(dip)))
+            else:
+                grey = dip_s = "n/a (binary)"
+            lines.append(
+                f"| {label} | {mode!r} | {_fmt(float(np.median(pop)))} | "
+                f"{_fmt(float(pop.max()))} | {'yes' if ok else 'no'} | "
+                f"{float(np.median(ef)):.4f} | {float(np.median(ei)):.4f} | {_fmt(ratio)} | "
+                f"{within}/{len(ef)} | {grey} | {dip_s} |"
+            )
+    lines += [
+        "",
+        f"De-wobbling (`Sequence.dewobble_report()`, targets IoU >= {IOU_MIN:g}, stretch <= "
+        f"{STRETCH_MAX:g}; over the inner images of all sequences):",
+        "",
+        "| data | IoU median | IoU worst | stretch median | stretch worst |",
+        "|---|---|---|---|---|",
+    ]
+    for label, iou, stretch in wobble:
+        if iou:
+            a, s = np.concatenate(iou), np.concatenate(stretch)
+            cells = [_fmt(np.median(a), ".4f"), _fmt(a.min(), ".4f")]
+            cells += [_fmt(np.median(s), ".3f"), _fmt(s.max(), ".3f")]
+        else:
+            cells = ["n/a (no Sequence.dewobble_report)"] + ["n/a"] * 3
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines += [""]
+    for label, _, ms, ms_e, _ in timing:
+        lines.append(
+            f"Speed ({label}, 512 px canvas): {ms:.1f} ms per frame with textures 'all', "
+            f"{ms_e:.1f} with 'ends' (target <= {MS_MAX:g}); energies per stage and fold-over "
+            "against the direct morph: section 'sequences'."
+        )
+    for label, name, n in sheets:
+        lines.append(
+            f"Contact sheet, {label}: `benchmarks/{name}`, {SHEET_FRAMES} consecutive frames "
+            f"of the first sequence ({n} images), textures 'all', around images 1..3."
+        )
+    lines += ["", f"Reproduce: `{cmd}`"]
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":
