@@ -47,6 +47,7 @@ Prints the tables; ``--write`` puts them in benchmarks/RESULTS.md (sections
 """
 
 import argparse
+import hashlib
 import sys
 import time
 from pathlib import Path
@@ -88,7 +89,9 @@ def _collection(folder, subset, rng, cache):
     """A Collection of a random subset of ``folder`` (symbolic links), graph built."""
     files = io.list_images(folder)
     pick = sorted(rng.choice(len(files), min(subset, len(files)), replace=False))
-    sub = Path(cache) / f"{folder.parent.name}_{folder.name}_{len(pick)}"
+    # The folder is named by the images it holds, so that another subset never adds to it.
+    digest = hashlib.sha1(",".join(files[i].name for i in pick).encode()).hexdigest()[:8]
+    sub = Path(cache) / f"{folder.parent.name}_{folder.name}_{len(pick)}_{digest}"
     sub.mkdir(parents=True, exist_ok=True)
     for i in pick:
         link = sub / files[i].name
@@ -139,6 +142,10 @@ def _quality(seq, steps, textures, colour):
         chroma = chroma_magnitudes(frames, masks)
         ends = min(chroma[0], chroma[-1])
         out["dip"] = float(ends - np.nanmin(chroma[1:-1]))
+        # The same within each pair: its in-between frames against its two junction frames.
+        per_pair = chroma[:-1].reshape(-1, steps)
+        junctions = np.minimum(chroma[:-1:steps], chroma[steps::steps])
+        out["pair_dip"] = float(np.nanmax(junctions[:, None] - per_pair[:, 1:]))
     return out, frames, masks
 
 
@@ -207,7 +214,8 @@ def main(argv=None):
         builds.append((label, len(coll), build_s))
         keys = ("raw", "aligned", "dewobbled", "c0", "c1", "ours", "direct", "s", "n")
         stats = {k: [] for k in keys}
-        q = {mode: {"pop": [], "enc_frame": [], "enc_image": [], "dip": []} for mode in TEXTURES}
+        measures = ("pop", "enc_frame", "enc_image", "dip", "pair_dip")
+        q = {mode: {key: [] for key in measures} for mode in TEXTURES}
         iou, stretch = [], []
         for n, ids in enumerate(_pairs(coll, rng, args.pairs)):
             t0 = time.perf_counter()
@@ -360,11 +368,15 @@ def _quality_text(section, args, quality, wobble, timing, sheets, cmd):
         f"frame <= image + {ENCLOSED_SLACK:g}). Chroma (horses): mean CIELAB chroma "
         "magnitude of the object per frame; 'greys out' counts the sequences where an "
         f"in-between frame is more than {CHROMA_SLACK:g} below the smaller of the first and "
-        "last frames' (target 0), 'dip' is the median of min(ends) - min(in-between).",
+        "last frames' (target 0), 'dip' is the median of min(ends) - min(in-between); 'within "
+        "a pair' does the same for the frames strictly between two sequence images against the "
+        "smaller of those two (the cross-dissolve alone, without the colour stage's own "
+        "inner images). Enclosed background cells: median over the sequences (mean).",
         "",
-        "| data | textures | popping median | popping worst | pass | enclosed, worst frame "
-        "| worst image | frame / image | frame <= image + 0.001 | greys out | chroma dip |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| data | textures | popping median | popping worst | popping pass | enclosed, worst "
+        "frame | worst image | frame / image (medians) | frame <= image + 0.001 | greys out | "
+        "chroma dip | greys within a pair | dip within a pair |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for label, q in quality:
         for mode in TEXTURES:
@@ -374,17 +386,19 @@ def _quality_text(section, args, quality, wobble, timing, sheets, cmd):
             ok = bool(len(pop)) and np.median(pop) <= POP_MEDIAN and pop.max() <= POP_WORST
             within = int(np.sum(ef <= ei + ENCLOSED_SLACK))
             ratio = np.median(ef) / np.median(ei) if np.median(ei) > 0 else np.inf
-            if r["dip"]:
-                dip = np.asarray(r["dip"])
-                grey = f"{int(np.sum(dip > CHROMA_SLACK))}/{len(dip)}"
-                dip_s = _fmt(float(np.median(dip)))
-            else:
-                grey = dip_s = "n/a (binary)"
+            colour = []
+            for key in ("dip", "pair_dip"):
+                if r[key]:
+                    dip = np.asarray(r[key])
+                    colour += [f"{int(np.sum(dip > CHROMA_SLACK))}/{len(dip)}"]
+                    colour += [_fmt(float(np.median(dip)))]
+                else:
+                    colour += ["n/a (binary)"] * 2
             lines.append(
                 f"| {label} | {mode!r} | {_fmt(float(np.median(pop)))} | "
                 f"{_fmt(float(pop.max()))} | {'yes' if ok else 'no'} | "
-                f"{float(np.median(ef)):.4f} | {float(np.median(ei)):.4f} | {_fmt(ratio)} | "
-                f"{within}/{len(ef)} | {grey} | {dip_s} |"
+                f"{np.median(ef):.4f} ({ef.mean():.4f}) | {np.median(ei):.4f} ({ei.mean():.4f}) "
+                f"| {_fmt(ratio)} | {within}/{len(ef)} | " + " | ".join(colour) + " |"
             )
     lines += [
         "",
