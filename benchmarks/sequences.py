@@ -131,10 +131,12 @@ def _quality(seq, steps, textures, colour):
     """The issue 15 measures of one morph; the frames too (for the contact sheet)."""
     frames = seq.frames(steps=steps, textures=textures)
     masks = frame_masks(frames, _frame_backgrounds(seq.backgrounds, steps))
-    worst, _ = popping(masks, steps)
+    worst, ratios = popping(masks, steps)
     images = frame_masks(seq.images, seq.backgrounds)
     out = {
         "pop": worst,
+        # Does the largest change come into or out of a sequence image?
+        "at_image": int(np.argmax(ratios)) % steps in (0, steps - 1),
         "enc_frame": max(enclosed_background(m) for m in masks),
         "enc_image": max(enclosed_background(m) for m in images),
     }
@@ -214,7 +216,7 @@ def main(argv=None):
         builds.append((label, len(coll), build_s))
         keys = ("raw", "aligned", "dewobbled", "c0", "c1", "ours", "direct", "s", "n")
         stats = {k: [] for k in keys}
-        measures = ("pop", "enc_frame", "enc_image", "dip", "pair_dip")
+        measures = ("pop", "at_image", "enc_frame", "enc_image", "dip", "pair_dip")
         q = {mode: {key: [] for key in measures} for mode in TEXTURES}
         iou, stretch = [], []
         for n, ids in enumerate(_pairs(coll, rng, args.pairs)):
@@ -361,7 +363,9 @@ def _quality_text(section, args, quality, wobble, timing, sheets, cmd):
         "applies to its images, relative to each frame's background). Popping: per morph, the "
         "largest ratio of a silhouette change between consecutive frames (XOR area over the "
         "mean of the two masks' areas) to the median change of its image pair; median and "
-        f"worst over the morphs (targets <= {POP_MEDIAN:g} and <= {POP_WORST:g}). Enclosed "
+        f"worst over the morphs (targets <= {POP_MEDIAN:g} and <= {POP_WORST:g}); 'at an "
+        "image' counts the morphs whose largest change is one into or out of a sequence "
+        "image (a frame k * steps). Enclosed "
         "background: background pixels not connected to the border over the foreground "
         "area, the worst frame of each sequence against its worst sequence image (the images "
         "are the baseline: median over the sequences, their ratio, and the sequences where "
@@ -373,10 +377,11 @@ def _quality_text(section, args, quality, wobble, timing, sheets, cmd):
         "smaller of those two (the cross-dissolve alone, without the colour stage's own "
         "inner images). Enclosed background cells: median over the sequences (mean).",
         "",
-        "| data | textures | popping median | popping worst | popping pass | enclosed, worst "
+        "| data | textures | popping median | popping worst | popping pass | at an image "
+        "| enclosed, worst "
         "frame | worst image | frame / image (medians) | frame <= image + 0.001 | greys out | "
         "chroma dip | greys within a pair | dip within a pair |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for label, q in quality:
         for mode in TEXTURES:
@@ -397,6 +402,7 @@ def _quality_text(section, args, quality, wobble, timing, sheets, cmd):
             lines.append(
                 f"| {label} | {mode!r} | {_fmt(float(np.median(pop)))} | "
                 f"{_fmt(float(pop.max()))} | {'yes' if ok else 'no'} | "
+                f"{sum(r['at_image'])}/{len(pop)} | "
                 f"{np.median(ef):.4f} ({ef.mean():.4f}) | {np.median(ei):.4f} ({ei.mean():.4f}) "
                 f"| {_fmt(ratio)} | {within}/{len(ef)} | " + " | ".join(colour) + " |"
             )
@@ -423,12 +429,16 @@ def _quality_text(section, args, quality, wobble, timing, sheets, cmd):
             f"{ms_e:.1f} with 'ends' (target <= {MS_MAX:g}); energies per stage and fold-over "
             "against the direct morph: section 'sequences'."
         )
+    lines += [""]
     for label, name, n in sheets:
-        lines.append(
+        lines += [
             f"Contact sheet, {label}: `benchmarks/{name}`, {SHEET_FRAMES} consecutive frames "
-            f"of the first sequence ({n} images), textures 'all', around images 1..3."
-        )
-    lines += ["", f"Reproduce: `{cmd}`"]
+            f"of the first sequence ({n} images), textures 'all', around images 1..3:",
+            "",
+            f"![{label}, {SHEET_FRAMES} morph frames]({name})",
+            "",
+        ]
+    lines += [f"Reproduce: `{cmd}`"]
     return "\n".join(lines)
 
 
