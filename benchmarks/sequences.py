@@ -303,7 +303,9 @@ def main(argv=None):
         f"and after stabilisation (mean). Fold-over: mean fraction of triangles with negative "
         f"area over the {args.steps - 1} in-between frames of each pair (ours) or of the one "
         "end-to-end pair (direct two-image morph from the end-to-end IDSC correspondence); "
-        "'ours fewer' counts the sequences where ours folds fewer (ties at 0 count).",
+        "'ours fewer' counts the sequences where ours folds fewer (ties at 0 count). Graph "
+        "build: descriptors, graph and line graph, read from the cache in --cache when it is "
+        "warm (then about 0 s).",
         "",
         "| data | images | graph build s | path length (median) | energy raw | aligned "
         "| de-wobbled | stages lower | chroma jump before | after | fold-over ours | direct "
