@@ -454,28 +454,63 @@ class Sequence:
         )
         return self._with(stage).__with_alignment(transforms)
 
-    def dewobble(self, *, iterations=_wobble.ITERATIONS, mls="similarity", grid=8, progress=None):
-        """Reduce residual wobble: 1:2:1 trajectory filter, then an MLS warp (section 6.1).
+    def dewobble(
+        self,
+        *,
+        iterations=_wobble.ITERATIONS,
+        mls="rigid",
+        grid=8,
+        thickness=_wobble.THICKNESS,
+        max_stretch=_wobble.MAX_STRETCH,
+        min_iou=_wobble.MIN_IOU,
+        progress=None,
+    ):
+        """Reduce residual wobble: 1:2:1 trajectory filter, then a bounded MLS warp (section 6.1).
+
+        The contour trajectories are low-passed as in the paper; then each
+        inner image is warped by moving least squares from its contour towards
+        where the filter took the contour, with the displacements bounded so
+        that the shape stays whole (see ``_wobble.bounded_targets``): each is
+        at most ``thickness`` local half-thicknesses of the shape, and all of
+        an image's are scaled down together until its warp stretches no
+        segment by more than ``max_stretch`` and its mask keeps an IoU of at
+        least ``min_iou`` with the mask before. The new stage's contours are
+        the warped contour points themselves, so the stage shows what its
+        images show; its correspondences are recomputed (section 4.1).
 
         Parameters
         ----------
         iterations : int
             Filter passes, each followed by resampling and re-matching
             (paper: 10).
-        mls : {"similarity", "rigid"}
-            Moving-least-squares deformation of the interior (Schaefer et al.).
+        mls : {"rigid", "similarity"}
+            Moving-least-squares deformation of the interior (Schaefer et al.;
+            rigid bends thin parts less than similarity, issue 15).
         grid : int
             Pixels between the nodes the inverse MLS map is evaluated on.
+        thickness : float
+            Largest displacement of a contour point, in local half-thicknesses.
+        max_stretch : float
+            Largest local stretch of each warp (see :meth:`dewobble_report`).
+        min_iou : float
+            Smallest IoU of each de-wobbled mask with the mask before.
         progress : callable or tqdm, optional
 
         Returns
         -------
         Sequence
             A new sequence with the stage ``"dewobbled"`` added; the first and
-            last images are unchanged.
+            last images are unchanged. The warp's options are kept in
+            ``settings["dewobble"]`` for :meth:`dewobble_report`.
+
+        References
+        ----------
+        .. [1] Smooth image sequences paper, section 6.1 and figure 9;
+           Schaefer, McPhail and Warren, SIGGRAPH 2006.
         """
         check_choice(mls, "mls", ("similarity", "rigid"))
         iterations = check_int(iterations, "iterations", low=0)
+        grid = check_int(grid, "grid", low=1)
         st = self.stage
         shape = st.images[0].shape[:2]
         n = len(self)
@@ -489,24 +524,40 @@ class Sequence:
                 bar.step(stage="de-wobbling")
                 return self._rematch(c, shape, ends)
 
-            contours, tracked, fwd, bwd, dist = _wobble.dewobble_contours(
+            _, tracked, _, _, _ = _wobble.dewobble_contours(
                 st.contours, st.forward, st.backward, rematch, iterations=iterations
             )
             images, masks = list(st.images), list(st.masks)
+            contours = np.array(st.contours, np.float64, copy=True)
             for k in range(1, n - 1):
-                bg = tuple(float(v) for v in self.backgrounds[k])
-                images[k] = _wobble.mls_warp(
-                    st.images[k], st.contours[k], tracked[k], kind=mls, grid=grid, border_value=bg
-                )
-                m = _wobble.mls_warp(
-                    st.masks[k].astype(np.uint8) * 255,
+                contours[k], _ = _wobble.bounded_targets(
+                    st.masks[k],
                     st.contours[k],
                     tracked[k],
                     kind=mls,
                     grid=grid,
+                    thickness=thickness,
+                    max_stretch=max_stretch,
+                    min_iou=min_iou,
                 )
-                masks[k] = m > 127
+                bg = tuple(float(v) for v in self.backgrounds[k])
+                images[k] = _wobble.mls_warp(
+                    st.images[k], st.contours[k], contours[k], kind=mls, grid=grid, border_value=bg
+                )
+                masks[k] = _wobble.warp_mask(
+                    st.masks[k], st.contours[k], contours[k], kind=mls, grid=grid
+                )
                 bar.step(stage="warping")
+            # The correspondences are carried through the warps, as align() carries
+            # them through its similarities: a partner point on image k's outline
+            # goes where the warp of image k takes it.
+            def carry(points, k):
+                if k in (0, n - 1):
+                    return np.array(points, np.float64, copy=True)
+                return _wobble.mls_map(points, st.contours[k], contours[k], kind=mls)
+
+            fwd = np.stack([carry(st.forward[k], k + 1) for k in range(n - 1)])
+            bwd = np.stack([carry(st.backward[k], k) for k in range(n - 1)])
         stage = Stage(
             "dewobbled",
             tuple(images),
@@ -514,9 +565,57 @@ class Sequence:
             contours,
             fwd,
             bwd,
-            st.distances.copy() if dist is None else dist,
+            st.distances.copy(),
         )
-        return self._with(stage)
+        out = self._with(stage)
+        out.settings["dewobble"] = {"mls": mls, "grid": grid}
+        return out
+
+    def dewobble_report(self):
+        """How much de-wobbling changed each image: mask IoU and the warp's largest stretch.
+
+        Returns
+        -------
+        dict of str to ndarray of float64, (N,)
+            ``"iou"``: intersection over union of each de-wobbled mask with
+            its mask in the stage before de-wobbling (usually ``"aligned"``).
+            ``"stretch"``: the largest local stretch of the image's MLS warp
+            over the de-wobbled shape, ``max(s1, 1 / s2)`` with ``s1 >= s2``
+            the singular values of the warp's Jacobian, taken on each cell of
+            the grid the warp is evaluated on that touches the shape (1 for a
+            rigid motion, infinite for a fold; the same for the warp and its
+            inverse). The first and last images are not warped: 1.0 and 1.0.
+
+        Raises
+        ------
+        InputError
+            The sequence has no ``"dewobbled"`` stage.
+
+        References
+        ----------
+        .. [1] Smooth image sequences paper, section 6.1; issue 15's bounds
+           (IoU >= 0.95, stretch <= 1.5).
+        """
+        names = list(self.stages)
+        if "dewobbled" not in names or names.index("dewobbled") == 0:
+            raise InputError(
+                f"this sequence has no 'dewobbled' stage (stages {names}): call dewobble() first"
+            )
+        after = self.stages["dewobbled"]
+        before = self.stages[names[names.index("dewobbled") - 1]]
+        opts = self.settings.get("dewobble", {"mls": "similarity", "grid": 8})
+        n = len(self)
+        iou, stretch = np.ones(n), np.ones(n)
+        for k in range(1, n - 1):
+            iou[k] = _wobble.mask_iou(after.masks[k], before.masks[k])
+            stretch[k] = _wobble.warp_stretch(
+                after.masks[k],
+                before.contours[k],
+                after.contours[k],
+                kind=opts["mls"],
+                grid=opts["grid"],
+            )
+        return {"iou": iou, "stretch": stretch}
 
     def stabilise_colour(self):
         """Carry the end images' colours to the inner ones (section 6.2).

@@ -17,7 +17,18 @@ from scipy.ndimage import zoom
 from .._validate import check_choice, check_finite, check_int, check_number
 from ..errors import InputError
 
-__all__ = ["dewobble_contours", "lowpass_121", "mls_map", "mls_warp", "resample_closed"]
+__all__ = [
+    "bounded_targets",
+    "dewobble_contours",
+    "local_thickness",
+    "lowpass_121",
+    "mask_iou",
+    "mls_map",
+    "mls_warp",
+    "resample_closed",
+    "warp_mask",
+    "warp_stretch",
+]
 
 #: Paper: "10 iterations with a 3-tap 1:2:1 kernel".
 ITERATIONS = 10
@@ -25,6 +36,16 @@ ITERATIONS = 10
 #: Squared pixels added to every MLS distance, so that a point on a control
 #: point gets a large, finite weight instead of a division by zero.
 EPS = 1e-3
+
+#: Largest displacement of a contour point, in local half-thicknesses of the
+#: shape (issue 15: thin legs and tails are not bent or pulled into spikes).
+THICKNESS = 1.0
+
+#: Largest local stretch of the de-wobbling warp (issue 15).
+MAX_STRETCH = 1.5
+
+#: Smallest IoU of a de-wobbled mask with the mask before (issue 15).
+MIN_IOU = 0.95
 
 
 def lowpass_121(trajectories, *, iterations=1):
@@ -219,6 +240,17 @@ def mls_map(points, source, target, *, kind="similarity", alpha=1.0, eps=EPS, ch
     return out
 
 
+def _inverse_grid(shape, source, target, kind, grid, eps):
+    """The inverse MLS map (output pixel -> input pixel) on a coarse grid of nodes."""
+    h, w = shape
+    ny, nx = -(-(h - 1) // grid) + 1, -(-(w - 1) // grid) + 1
+    gy, gx = np.linspace(0, h - 1, ny), np.linspace(0, w - 1, nx)
+    xx, yy = np.meshgrid(gx, gy)
+    pts = np.column_stack([xx.ravel(), yy.ravel()])
+    back = mls_map(pts, target, source, kind=kind, eps=eps).reshape(ny, nx, 2)
+    return gx, gy, back
+
+
 def mls_warp(image, source, target, *, kind="similarity", grid=8, border_value=0, eps=EPS):
     """Warp an image so that ``source`` points move to ``target`` (inverse MLS mapping).
 
@@ -252,11 +284,11 @@ def mls_warp(image, source, target, *, kind="similarity", grid=8, border_value=0
     """
     grid = check_int(grid, "grid", low=1)
     h, w = image.shape[:2]
-    ny, nx = -(-(h - 1) // grid) + 1, -(-(w - 1) // grid) + 1
-    gy, gx = np.linspace(0, h - 1, ny), np.linspace(0, w - 1, nx)
-    xx, yy = np.meshgrid(gx, gy)
-    pts = np.column_stack([xx.ravel(), yy.ravel()])
-    back = mls_map(pts, target, source, kind=kind, eps=eps) - pts
+    _, _, back = _inverse_grid((h, w), source, target, kind, grid, eps)
+    ny, nx = back.shape[:2]
+    back = back.reshape(-1, 2) - np.column_stack(
+        [np.tile(np.linspace(0, w - 1, nx), ny), np.repeat(np.linspace(0, h - 1, ny), nx)]
+    )
     # grid_mode=False aligns the corner samples with the corner pixels.
     fields = [
         zoom(back[:, c].reshape(ny, nx), (h / ny, w / nx), order=1, grid_mode=False)
@@ -273,3 +305,200 @@ def mls_warp(image, source, target, *, kind="similarity", grid=8, border_value=0
         borderMode=cv2.BORDER_CONSTANT,
         borderValue=border_value,
     )
+
+
+def warp_mask(mask, source, target, *, kind="similarity", grid=8):
+    """A boolean mask through :func:`mls_warp` (warped as 0/255, kept above 127)."""
+    m = np.asarray(mask).astype(np.uint8) * 255
+    return mls_warp(m, source, target, kind=kind, grid=grid) > 127
+
+
+def mask_iou(a, b):
+    """Intersection over union of two boolean masks (1.0 when both are empty)."""
+    a, b = np.asarray(a, bool), np.asarray(b, bool)
+    union = np.logical_or(a, b).sum()
+    return float(np.logical_and(a, b).sum() / union) if union else 1.0
+
+
+def warp_stretch(mask, source, target, *, kind="similarity", grid=8, eps=EPS):
+    """Largest local stretch of the MLS warp of :func:`mls_warp` over a shape.
+
+    On every cell of the coarse grid the inverse map is evaluated on (the
+    warp is bilinear in between), the Jacobian J of the map is the mean of
+    its finite differences along the cell's edges; with singular values
+    ``s1 >= s2``, the cell's stretch is ``max(s1, 1 / s2)``: how much the warp
+    lengthens or shortens a little segment at worst (1 for a rigid motion,
+    infinite for a fold). The measure is the same for the forward and the
+    inverse map, whose Jacobians are each other's inverses.
+
+    Parameters
+    ----------
+    mask : ndarray of bool, (H, W)
+        The warped shape: the cells touching one of its pixels count.
+    source, target : array-like, (C, 2)
+    kind : {"similarity", "rigid"}
+    grid : int
+    eps : float
+
+    Returns
+    -------
+    float
+        The largest stretch over the cells touching ``mask``; 1.0 for an
+        empty mask.
+
+    References
+    ----------
+    .. [1] Schaefer, McPhail and Warren, SIGGRAPH 2006.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> mask = np.zeros((40, 40), bool)
+    >>> mask[10:30, 10:30] = True
+    >>> square = np.array([[10, 10], [30, 10], [30, 30], [10, 30]], float)
+    >>> round(warp_stretch(mask, square, 1.2 * square, grid=4), 6)
+    1.2
+    """
+    grid = check_int(grid, "grid", low=1)
+    mask = np.asarray(mask, bool)
+    ys, xs = np.nonzero(mask)
+    if len(ys) == 0:
+        return 1.0
+    gx, gy, back = _inverse_grid(mask.shape, source, target, kind, grid, eps)
+    if len(gx) < 2 or len(gy) < 2:
+        return 1.0
+    sx, sy = gx[1] - gx[0], gy[1] - gy[0]
+    ddx = (back[:-1, 1:] - back[:-1, :-1] + back[1:, 1:] - back[1:, :-1]) / (2 * sx)
+    ddy = (back[1:, :-1] - back[:-1, :-1] + back[1:, 1:] - back[:-1, 1:]) / (2 * sy)
+    s = np.linalg.svd(np.stack([ddx, ddy], axis=-1), compute_uv=False)
+    cell = np.maximum(s[..., 0], 1.0 / np.maximum(s[..., 1], 1e-12))
+    cy = np.clip(np.searchsorted(gy, ys, side="right") - 1, 0, len(gy) - 2)
+    cx = np.clip(np.searchsorted(gx, xs, side="right") - 1, 0, len(gx) - 2)
+    return float(cell[cy, cx].max())
+
+
+def local_thickness(mask, points):
+    """Half-thickness of the shape at each contour point: the radius of the largest inscribed disc.
+
+    Along the normal of the polygon at each point, into the shape, the
+    distance transform of ``mask`` rises to the radius of the largest disc
+    inside the part the point is on, then falls; its maximum over the first
+    run of foreground pixels is that radius (a leg's, not the body's behind it).
+
+    Parameters
+    ----------
+    mask : ndarray of bool, (H, W)
+    points : array-like, (M, 2)
+        A closed polygon along the mask's outline (either orientation).
+
+    Returns
+    -------
+    ndarray of float64, (M,)
+        Pixels, at least 0.5.
+    """
+    mask = np.asarray(mask, bool)
+    p = np.asarray(points, np.float64)
+    dist = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
+    tangent = np.roll(p, -1, axis=0) - np.roll(p, 1, axis=0)
+    normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+    steps = np.arange(0.0, 2.0 * float(dist.max()) + 3.0, 0.5)
+    h, w = mask.shape
+    best = np.zeros(len(p))
+    for sign in (1.0, -1.0):
+        xy = p[:, None, :] + sign * steps[None, :, None] * normal[:, None, :]
+        x = np.clip(np.rint(xy[..., 0]).astype(int), 0, w - 1)
+        y = np.clip(np.rint(xy[..., 1]).astype(int), 0, h - 1)
+        d = dist[y, x]
+        # The first run inside: a sample on the outline itself may read 0.
+        inside = np.cumprod((d > 0) | (steps[None, :] < 1.5), axis=1).astype(bool)
+        best = np.maximum(best, np.where(inside, d, 0.0).max(axis=1))
+    return np.maximum(best, 0.5)
+
+
+def _smooth_closed(values, passes):
+    for _ in range(passes):
+        values = 0.25 * (np.roll(values, 1, axis=0) + 2 * values + np.roll(values, -1, axis=0))
+    return values
+
+
+def bounded_targets(
+    mask,
+    source,
+    target,
+    *,
+    kind="rigid",
+    grid=8,
+    thickness=THICKNESS,
+    max_stretch=MAX_STRETCH,
+    min_iou=MIN_IOU,
+    steps=8,
+):
+    """Where the contour points of one image may go without breaking its shape.
+
+    Each displacement ``target - source`` is first shortened to at most
+    ``thickness`` times the local half-thickness of the shape at its point
+    (:func:`local_thickness`): a leg one disc of radius r wide moves by at
+    most ``thickness * r``, so its two sides cannot cross and it is not bent
+    into the body or out into a spike. The shortened field is smoothed along
+    the contour (3 passes of 1:2:1). Then all displacements are scaled by the
+    largest factor s in [0, 1] (bisection, ``steps`` halvings) for which the
+    MLS warp keeps ``warp_stretch <= max_stretch`` and the IoU of the warped
+    mask with ``mask`` at least ``min_iou``; s = 0 is the identity, which
+    always qualifies.
+
+    Parameters
+    ----------
+    mask : ndarray of bool, (H, W)
+        The image's shape before the warp.
+    source, target : array-like, (M, 2)
+        Its contour and where the trajectory filter would take each point.
+    kind, grid
+        The MLS warp (see :func:`mls_warp`).
+    thickness : float
+        Largest displacement as a multiple of the local half-thickness.
+    max_stretch : float
+        Largest allowed :func:`warp_stretch` (>= 1).
+    min_iou : float
+        Smallest allowed IoU of the warped mask with ``mask``.
+    steps : int
+        Bisection steps when the full (shortened) displacement breaks a bound.
+
+    Returns
+    -------
+    targets : ndarray of float64, (M, 2)
+    scale : float
+        The factor s applied to the shortened displacements.
+
+    References
+    ----------
+    .. [1] Smooth image sequences paper, section 6.1 and figure 9 (the
+       failure this bounds); Schaefer et al., SIGGRAPH 2006.
+    """
+    thickness = check_number(thickness, "thickness", low=0.0)
+    max_stretch = check_number(max_stretch, "max_stretch", low=1.0)
+    min_iou = check_number(min_iou, "min_iou", low=0.0, high=1.0)
+    steps = check_int(steps, "steps", low=0)
+    mask = np.asarray(mask, bool)
+    p = np.asarray(source, np.float64)
+    d = np.asarray(target, np.float64) - p
+    length = np.linalg.norm(d, axis=1)
+    limit = thickness * local_thickness(mask, p)
+    d = d * np.minimum(1.0, limit / np.maximum(length, 1e-12))[:, None]
+    d = _smooth_closed(d, 3)
+
+    def ok(s):
+        q = p + s * d
+        warped = warp_mask(mask, p, q, kind=kind, grid=grid)
+        return (
+            mask_iou(warped, mask) >= min_iou
+            and warp_stretch(warped, p, q, kind=kind, grid=grid) <= max_stretch
+        )
+
+    if ok(1.0):
+        return p + d, 1.0
+    lo, hi = 0.0, 1.0
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return p + lo * d, lo
