@@ -32,6 +32,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -91,7 +92,9 @@ def worker(job, out):
         rows = []
         for n, ids in enumerate(spec["paths"]):
             calls.clear()
+            t0 = time.perf_counter()
             seq = coll.sequence(ids)
+            seconds = time.perf_counter() - t0
             al, dw = seq.stages["aligned"], seq.stages["dewobbled"]
             ious, stretches = [], []
             for k in range(1, len(ids) - 1):
@@ -102,6 +105,7 @@ def worker(job, out):
                 )
             row = {
                 "n": len(ids),
+                "s": seconds,
                 "iou": ious,
                 "stretch": stretches,
                 "energy": [seq.energy(s) for s in ("raw", "aligned", "dewobbled")],
@@ -164,8 +168,13 @@ def _picture(old_out, new_out, name, n, path):
     old = np.load(old_out.with_suffix(f".{name}{n}.npz"))
     new = np.load(new_out.with_suffix(f".{name}{n}.npz"))
     rows = [old["aligned"], old["dewobbled"], new["dewobbled"]]
-    images = [im for row in rows for im in row]
-    sheet = io.contact_sheet(images, columns=len(rows[0]), cell=112)
+    # Cropped to what is not background (white) in any of them, plus a margin.
+    ink = np.any(np.concatenate(rows) < 235, axis=(0, 3))
+    ys, xs = np.nonzero(ink)
+    y0, y1 = max(ys.min() - 4, 0), ys.max() + 5
+    x0, x1 = max(xs.min() - 4, 0), xs.max() + 5
+    images = [im[y0:y1, x0:x1] for row in rows for im in row]
+    sheet = io.contact_sheet(images, columns=len(rows[0]), cell=150)
     io.save_image(path, sheet)
 
 

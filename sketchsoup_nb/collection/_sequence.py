@@ -460,23 +460,28 @@ class Sequence:
         iterations=_wobble.ITERATIONS,
         mls="rigid",
         grid=8,
-        thickness=_wobble.THICKNESS,
         max_stretch=_wobble.MAX_STRETCH,
         min_iou=_wobble.MIN_IOU,
         progress=None,
     ):
         """Reduce residual wobble: 1:2:1 trajectory filter, then a bounded MLS warp (section 6.1).
 
-        The contour trajectories are low-passed as in the paper; then each
-        inner image is warped by moving least squares from its contour towards
-        where the filter took the contour, with the displacements bounded so
-        that the shape stays whole (see ``_wobble.bounded_targets``): each is
-        at most ``thickness`` local half-thicknesses of the shape, and all of
-        an image's are scaled down together until its warp stretches no
-        segment by more than ``max_stretch`` and its mask keeps an IoU of at
-        least ``min_iou`` with the mask before. The new stage's contours are
-        the warped contour points themselves, so the stage shows what its
-        images show; its correspondences are recomputed (section 4.1).
+        The contour trajectories are low-passed as in the paper (10 passes,
+        resampling and re-matching after each). Then each inner image is
+        warped by moving least squares from its contour towards where the
+        filter took it, but only so far that its shape stays whole: all of its
+        displacements are scaled down together until the warp stretches or
+        shortens no segment by more than ``max_stretch`` and its mask keeps an
+        IoU of at least ``min_iou`` with the mask before
+        (``_wobble.bounded_targets``; the paper's figure 9 shows what
+        unbounded warps do on short paths with large pose changes). Among the
+        fractions 0, 1/4, ..., 1 of that bounded move, each image takes the
+        one that makes the trajectories smoothest (eq. 5), the correspondences
+        carried through the warps as :meth:`align` carries them through its
+        similarities (``_wobble.settle``): the energy never rises. The new
+        stage's contours are the warped contour points, so the stage shows
+        what its images show; its pair distances are those of the stage
+        before.
 
         Parameters
         ----------
@@ -488,8 +493,6 @@ class Sequence:
             rigid bends thin parts less than similarity, issue 15).
         grid : int
             Pixels between the nodes the inverse MLS map is evaluated on.
-        thickness : float
-            Largest displacement of a contour point, in local half-thicknesses.
         max_stretch : float
             Largest local stretch of each warp (see :meth:`dewobble_report`).
         min_iou : float
@@ -527,19 +530,27 @@ class Sequence:
             _, tracked, _, _, _ = _wobble.dewobble_contours(
                 st.contours, st.forward, st.backward, rematch, iterations=iterations
             )
-            images, masks = list(st.images), list(st.masks)
-            contours = np.array(st.contours, np.float64, copy=True)
+            candidates = [st.contours[0][None]]
             for k in range(1, n - 1):
-                contours[k], _ = _wobble.bounded_targets(
-                    st.masks[k],
-                    st.contours[k],
-                    tracked[k],
-                    kind=mls,
-                    grid=grid,
-                    thickness=thickness,
-                    max_stretch=max_stretch,
-                    min_iou=min_iou,
+                candidates.append(
+                    _wobble.candidate_contours(
+                        st.masks[k],
+                        st.contours[k],
+                        tracked[k],
+                        kind=mls,
+                        grid=grid,
+                        max_stretch=max_stretch,
+                        min_iou=min_iou,
+                    )
                 )
+            candidates.append(st.contours[-1][None])
+            # How far each image goes: the smoothest trajectories (eq. 5) with the
+            # correspondences carried through the warps, as align() carries them.
+            _, contours, fwd, bwd = _wobble.settle(
+                st.contours, st.forward, st.backward, candidates, kind=mls
+            )
+            images, masks = list(st.images), list(st.masks)
+            for k in range(1, n - 1):
                 bg = tuple(float(v) for v in self.backgrounds[k])
                 images[k] = _wobble.mls_warp(
                     st.images[k], st.contours[k], contours[k], kind=mls, grid=grid, border_value=bg
@@ -548,16 +559,6 @@ class Sequence:
                     st.masks[k], st.contours[k], contours[k], kind=mls, grid=grid
                 )
                 bar.step(stage="warping")
-            # The correspondences are carried through the warps, as align() carries
-            # them through its similarities: a partner point on image k's outline
-            # goes where the warp of image k takes it.
-            def carry(points, k):
-                if k in (0, n - 1):
-                    return np.array(points, np.float64, copy=True)
-                return _wobble.mls_map(points, st.contours[k], contours[k], kind=mls)
-
-            fwd = np.stack([carry(st.forward[k], k + 1) for k in range(n - 1)])
-            bwd = np.stack([carry(st.backward[k], k) for k in range(n - 1)])
         stage = Stage(
             "dewobbled",
             tuple(images),
@@ -597,13 +598,13 @@ class Sequence:
            (IoU >= 0.95, stretch <= 1.5).
         """
         names = list(self.stages)
-        if "dewobbled" not in names or names.index("dewobbled") == 0:
+        if "dewobbled" not in names:
             raise InputError(
                 f"this sequence has no 'dewobbled' stage (stages {names}): call dewobble() first"
             )
         after = self.stages["dewobbled"]
         before = self.stages[names[names.index("dewobbled") - 1]]
-        opts = self.settings.get("dewobble", {"mls": "similarity", "grid": 8})
+        opts = self.settings["dewobble"]
         n = len(self)
         iou, stretch = np.ones(n), np.ones(n)
         for k in range(1, n - 1):

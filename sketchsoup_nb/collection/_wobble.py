@@ -8,6 +8,18 @@ between shapes further apart are unreliable. The end images stay fixed, so a
 morph still starts and ends on them. Then each image's interior follows its
 smoothed contour by a moving-least-squares warp (Schaefer, McPhail and
 Warren, "Image deformation using moving least squares", SIGGRAPH 2006).
+
+On short paths with large pose changes the smoothed contour can be far from
+the image's own (the paper's figure 9): a warp all the way there bends legs
+and pulls tails into spikes. So the warp is bounded (issue 15): each image
+moves only so far towards its smoothed contour that the warp's local stretch
+(:func:`warp_stretch`) stays at most :data:`MAX_STRETCH` and its mask keeps
+an IoU of at least :data:`MIN_IOU` with the mask before
+(:func:`bounded_targets`), and among fractions of that move each image takes
+the one that makes the trajectories smoothest (:func:`settle`). Measured on
+the Weizmann horses and UCI leaves in ``benchmarks/dewobble.py``; a limit of
+each displacement by the local thickness of the shape was tried there too and
+lowered the energy less, for no gain in IoU or stretch.
 """
 
 import cv2
@@ -19,15 +31,17 @@ from ..errors import InputError
 
 __all__ = [
     "bounded_targets",
+    "candidate_contours",
     "dewobble_contours",
-    "local_thickness",
     "lowpass_121",
     "mask_iou",
     "mls_map",
     "mls_warp",
     "resample_closed",
+    "settle",
     "warp_mask",
     "warp_stretch",
+    "within_bounds",
 ]
 
 #: Paper: "10 iterations with a 3-tap 1:2:1 kernel".
@@ -37,15 +51,18 @@ ITERATIONS = 10
 #: point gets a large, finite weight instead of a division by zero.
 EPS = 1e-3
 
-#: Largest displacement of a contour point, in local half-thicknesses of the
-#: shape (issue 15: thin legs and tails are not bent or pulled into spikes).
-THICKNESS = 1.0
-
 #: Largest local stretch of the de-wobbling warp (issue 15).
 MAX_STRETCH = 1.5
 
 #: Smallest IoU of a de-wobbled mask with the mask before (issue 15).
 MIN_IOU = 0.95
+
+#: How far each image may go towards its bounded de-wobbled contour: the
+#: candidates :func:`settle` chooses among.
+FRACTIONS = (0.0, 0.25, 0.5, 0.75, 1.0)
+
+#: Coordinate-descent passes of :func:`settle`.
+SWEEPS = 3
 
 
 def lowpass_121(trajectories, *, iterations=1):
@@ -377,51 +394,6 @@ def warp_stretch(mask, source, target, *, kind="similarity", grid=8, eps=EPS):
     return float(cell[cy, cx].max())
 
 
-def local_thickness(mask, points):
-    """Half-thickness of the shape at each contour point: the radius of the largest inscribed disc.
-
-    Along the normal of the polygon at each point, into the shape, the
-    distance transform of ``mask`` rises to the radius of the largest disc
-    inside the part the point is on, then falls; its maximum over the first
-    run of foreground pixels is that radius (a leg's, not the body's behind it).
-
-    Parameters
-    ----------
-    mask : ndarray of bool, (H, W)
-    points : array-like, (M, 2)
-        A closed polygon along the mask's outline (either orientation).
-
-    Returns
-    -------
-    ndarray of float64, (M,)
-        Pixels, at least 0.5.
-    """
-    mask = np.asarray(mask, bool)
-    p = np.asarray(points, np.float64)
-    dist = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
-    tangent = np.roll(p, -1, axis=0) - np.roll(p, 1, axis=0)
-    normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
-    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
-    steps = np.arange(0.0, 2.0 * float(dist.max()) + 3.0, 0.5)
-    h, w = mask.shape
-    best = np.zeros(len(p))
-    for sign in (1.0, -1.0):
-        xy = p[:, None, :] + sign * steps[None, :, None] * normal[:, None, :]
-        x = np.clip(np.rint(xy[..., 0]).astype(int), 0, w - 1)
-        y = np.clip(np.rint(xy[..., 1]).astype(int), 0, h - 1)
-        d = dist[y, x]
-        # The first run inside: a sample on the outline itself may read 0.
-        inside = np.cumprod((d > 0) | (steps[None, :] < 1.5), axis=1).astype(bool)
-        best = np.maximum(best, np.where(inside, d, 0.0).max(axis=1))
-    return np.maximum(best, 0.5)
-
-
-def _smooth_closed(values, passes):
-    for _ in range(passes):
-        values = 0.25 * (np.roll(values, 1, axis=0) + 2 * values + np.roll(values, -1, axis=0))
-    return values
-
-
 def bounded_targets(
     mask,
     source,
@@ -429,23 +401,20 @@ def bounded_targets(
     *,
     kind="rigid",
     grid=8,
-    thickness=THICKNESS,
     max_stretch=MAX_STRETCH,
     min_iou=MIN_IOU,
     steps=8,
 ):
-    """Where the contour points of one image may go without breaking its shape.
+    """How far one image's contour may move towards ``target`` without breaking its shape.
 
-    Each displacement ``target - source`` is first shortened to at most
-    ``thickness`` times the local half-thickness of the shape at its point
-    (:func:`local_thickness`): a leg one disc of radius r wide moves by at
-    most ``thickness * r``, so its two sides cannot cross and it is not bent
-    into the body or out into a spike. The shortened field is smoothed along
-    the contour (3 passes of 1:2:1). Then all displacements are scaled by the
-    largest factor s in [0, 1] (bisection, ``steps`` halvings) for which the
-    MLS warp keeps ``warp_stretch <= max_stretch`` and the IoU of the warped
-    mask with ``mask`` at least ``min_iou``; s = 0 is the identity, which
-    always qualifies.
+    All the displacements ``target - source`` are scaled by the largest
+    factor s in [0, 1] (bisection, ``steps`` halvings) for which the MLS warp
+    of ``mask`` keeps :func:`warp_stretch` at most ``max_stretch`` and the
+    IoU of the warped mask with ``mask`` at least ``min_iou``
+    (:func:`within_bounds`); s = 0 is the identity, which always qualifies.
+    A leg bent into the body, or a tail pulled into a spike, stretches the
+    warp far beyond 1.5 where it folds or thins (smooth-sequences paper,
+    figure 9): the bound keeps such an image close to where it was.
 
     Parameters
     ----------
@@ -455,44 +424,45 @@ def bounded_targets(
         Its contour and where the trajectory filter would take each point.
     kind, grid
         The MLS warp (see :func:`mls_warp`).
-    thickness : float
-        Largest displacement as a multiple of the local half-thickness.
     max_stretch : float
         Largest allowed :func:`warp_stretch` (>= 1).
     min_iou : float
         Smallest allowed IoU of the warped mask with ``mask``.
     steps : int
-        Bisection steps when the full (shortened) displacement breaks a bound.
+        Bisection steps when the full displacement breaks a bound.
 
     Returns
     -------
     targets : ndarray of float64, (M, 2)
+        ``source + s (target - source)``.
     scale : float
-        The factor s applied to the shortened displacements.
+        The factor s.
 
     References
     ----------
-    .. [1] Smooth image sequences paper, section 6.1 and figure 9 (the
-       failure this bounds); Schaefer et al., SIGGRAPH 2006.
+    .. [1] Smooth image sequences paper, section 6.1 and figure 9;
+       Schaefer et al., SIGGRAPH 2006.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> mask = np.zeros((60, 60), bool)
+    >>> mask[20:40, 20:40] = True
+    >>> square = np.array([[20, 20], [40, 20], [40, 40], [20, 40]], float)
+    >>> _, s = bounded_targets(mask, square, 2.0 * square - 30, grid=4)
+    >>> 0.0 < s < 1.0
+    True
     """
-    thickness = check_number(thickness, "thickness", low=0.0)
     max_stretch = check_number(max_stretch, "max_stretch", low=1.0)
     min_iou = check_number(min_iou, "min_iou", low=0.0, high=1.0)
     steps = check_int(steps, "steps", low=0)
     mask = np.asarray(mask, bool)
     p = np.asarray(source, np.float64)
     d = np.asarray(target, np.float64) - p
-    length = np.linalg.norm(d, axis=1)
-    limit = thickness * local_thickness(mask, p)
-    d = d * np.minimum(1.0, limit / np.maximum(length, 1e-12))[:, None]
-    d = _smooth_closed(d, 3)
 
     def ok(s):
-        q = p + s * d
-        warped = warp_mask(mask, p, q, kind=kind, grid=grid)
-        return (
-            mask_iou(warped, mask) >= min_iou
-            and warp_stretch(warped, p, q, kind=kind, grid=grid) <= max_stretch
+        return within_bounds(
+            mask, p, p + s * d, kind=kind, grid=grid, max_stretch=max_stretch, min_iou=min_iou
         )
 
     if ok(1.0):
@@ -502,3 +472,156 @@ def bounded_targets(
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if ok(mid) else (lo, mid)
     return p + lo * d, lo
+
+
+def within_bounds(mask, source, target, *, kind, grid, max_stretch, min_iou):
+    """Whether the MLS warp of ``mask`` from ``source`` to ``target`` keeps both bounds.
+
+    True when the warped mask's IoU with ``mask`` is at least ``min_iou`` and
+    :func:`warp_stretch` over the warped mask is at most ``max_stretch``.
+    """
+    warped = warp_mask(mask, source, target, kind=kind, grid=grid)
+    return (
+        mask_iou(warped, mask) >= min_iou
+        and warp_stretch(warped, source, target, kind=kind, grid=grid) <= max_stretch
+    )
+
+
+def settle(contours, forward, backward, candidates, *, kind="rigid", sweeps=SWEEPS):
+    """Choose for every image one candidate contour so that the trajectories are smoothest.
+
+    Image k's warp takes its contour ``contours[k]`` to one of
+    ``candidates[k]`` (for de-wobbling: fractions 0 to 1 of the bounded
+    displacement, each within the distortion bounds; the first candidate is
+    the contour itself). The correspondences are carried through the warps:
+    a partner point on image k moves with image k's MLS map, as
+    ``Sequence.align`` carries them through its similarities. The choice
+    minimises the mean smoothness energy (eq. 5) of all triplets by
+    coordinate descent (``sweeps`` passes over the inner images, each image
+    taking its best candidate given the others), started from the first
+    candidates and from the last; the better of the two is kept. Starting
+    from the first candidates, the energy can only fall, so the result is
+    never rougher than the input.
+
+    Parameters
+    ----------
+    contours : ndarray, (N, M, 2)
+    forward, backward : ndarray, (N - 1, M, 2)
+        As in :func:`smoothing_step`.
+    candidates : sequence of ndarray, each (F_k, M, 2)
+        Candidate contours of image k, ``candidates[k][0]`` = ``contours[k]``.
+    kind : {"similarity", "rigid"}
+        The MLS deformation that carries the correspondences.
+    sweeps : int
+
+    Returns
+    -------
+    choice : ndarray of int, (N,)
+    contours, forward, backward : ndarray
+        The chosen contours and the carried correspondences.
+
+    References
+    ----------
+    .. [1] Smooth image sequences paper, sections 4.2 (eq. 5) and 6.1.
+    """
+    sweeps = check_int(sweeps, "sweeps", low=0)
+    c = np.asarray(contours, np.float64)
+    fwd, bwd = np.asarray(forward, np.float64), np.asarray(backward, np.float64)
+    n = len(c)
+    if len(candidates) != n:
+        raise InputError(f"candidates has {len(candidates)} entries for {n} contours")
+    # For image j and candidate f: its contour, its points of pair j (bwd[j],
+    # the b of triplet j + 1) and of pair j - 1 (fwd[j - 1], the f of triplet j - 1).
+    opts = []
+    for j in range(n):
+        entry = []
+        for q in candidates[j]:
+            q = np.asarray(q, np.float64)
+            same = np.array_equal(q, c[j])
+
+            def move(points, q=q, same=same, j=j):
+                return points.copy() if same else mls_map(points, c[j], q, kind=kind)
+
+            entry.append(
+                (q, move(bwd[j]) if j < n - 1 else None, move(fwd[j - 1]) if j > 0 else None)
+            )
+        opts.append(entry)
+
+    def triplet(k, ch):
+        if k < 1 or k > n - 2:
+            return 0.0
+        b = opts[k - 1][ch[k - 1]][1]
+        f = opts[k + 1][ch[k + 1]][2]
+        mid = opts[k][ch[k]][0]
+        return float(((b - 2 * mid + f) ** 2).sum())
+
+    def total(ch):
+        return sum(triplet(k, ch) for k in range(1, n - 1))
+
+    def descend(ch):
+        ch = list(ch)
+        for _ in range(sweeps):
+            for j in range(1, n - 1):
+                costs = []
+                for f in range(len(opts[j])):
+                    ch[j] = f
+                    costs.append(sum(triplet(k, ch) for k in (j - 1, j, j + 1)))
+                # ties go to the further candidate (closer to the filter's contour)
+                ch[j] = int(len(costs) - 1 - np.argmin(costs[::-1]))
+        return ch
+
+    low = descend([0] * n)
+    high = descend([len(o) - 1 for o in opts])
+    ch = high if total(high) < total(low) else low
+    out_c = np.stack([opts[j][ch[j]][0] for j in range(n)])
+    out_b = np.stack([opts[j][ch[j]][1] for j in range(n - 1)])
+    out_f = np.stack([opts[j][ch[j]][2] for j in range(1, n)])
+    return np.array(ch), out_c, out_f, out_b
+
+
+def candidate_contours(
+    mask,
+    source,
+    target,
+    *,
+    kind="rigid",
+    grid=8,
+    max_stretch=MAX_STRETCH,
+    min_iou=MIN_IOU,
+    fractions=FRACTIONS,
+):
+    """The contours one image may be warped to, each within the distortion bounds.
+
+    With ``b`` the bounded target of :func:`bounded_targets`, the candidates
+    are ``source + f (b - source)`` for f in ``fractions``, kept when
+    :func:`within_bounds` holds (f = 0 and f = 1 always do).
+
+    Parameters
+    ----------
+    mask, source, target, kind, grid, max_stretch, min_iou
+        As in :func:`bounded_targets`.
+    fractions : sequence of float
+        In [0, 1], increasing, the first 0.
+
+    Returns
+    -------
+    ndarray of float64, (F, M, 2)
+        The first candidate is ``source`` itself.
+
+    References
+    ----------
+    .. [1] Smooth image sequences paper, section 6.1.
+    """
+    p = np.asarray(source, np.float64)
+    bounded, _ = bounded_targets(
+        mask, p, target, kind=kind, grid=grid, max_stretch=max_stretch, min_iou=min_iou
+    )
+    d = bounded - p
+    out = [p]
+    for f in fractions[1:]:
+        q = p + f * d
+        if f == 1.0 or within_bounds(
+            mask, p, q, kind=kind, grid=grid, max_stretch=max_stretch, min_iou=min_iou
+        ):
+            out.append(q)
+    return np.stack(out)
