@@ -205,37 +205,43 @@ def main(argv=None):
         f"Per data set, a random subset of {args.subset} images becomes a Collection (graph "
         f"k = 10) and {args.pairs} smooth paths of at least 4 images between random pairs are "
         "run through `coll.sequence(ids)` (M = 100, 10 filter passes), old = commit 415b40a "
-        "(similarity MLS to the tracked contour), new = this tree. IoU: each de-wobbled inner "
-        "mask against its aligned mask, median and worst over all inner images. Stretch: "
+        "(similarity MLS to the tracked contour), new = this tree (rigid MLS, bounded: stretch "
+        "<= 1.5 and IoU >= 0.95 per image, the fraction of the move that makes eq. 5 lowest). "
+        "IoU: each de-wobbled inner mask against its aligned mask, median and worst over all "
+        "inner images. Stretch: "
         "largest max(s1, 1/s2) of the singular values of the warp's Jacobian over the grid "
         "cells touching the de-wobbled shape, median and worst over inner images. Energy: "
         "mean eq. 5 over the contour trajectories (px^2), median over sequences; 'drops' "
         "counts the sequences where de-wobbled < aligned. Targets: IoU >= 0.95, stretch <= "
-        "1.5, energy drops.",
+        "1.5, energy drops. 's per sequence': `coll.sequence(ids)` (all stages), median.",
         "",
         "| data | code | IoU median | IoU worst | stretch median | stretch worst | "
-        "energy raw | aligned | de-wobbled | drops |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "energy raw | aligned | de-wobbled | de-wobbled / aligned (median) | drops | "
+        "s per sequence |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     worst_seq = {}
     for name in SETS:
+        seconds = {}
         for tag, res in (("old", old), ("new", new)):
             rows = res[name]
             i, s = flat(rows, "iou"), flat(rows, "stretch")
             e = np.array([r["energy"] for r in rows])
             drops = int((e[:, 2] < e[:, 1]).sum())
+            seconds[tag] = np.median([r["s"] for r in rows])
             lines.append(
                 f"| {name} | {tag} | {np.median(i):.3f} | {i.min():.3f} | {np.median(s):.2f} | "
-                f"{s.max():.2f} | {np.median(e[:, 0]):.1f} | {np.median(e[:, 1]):.2f} | "
-                f"{np.median(e[:, 2]):.2f} | {drops}/{len(rows)} |"
+                f"{s.max():.3g} | {np.median(e[:, 0]):.1f} | {np.median(e[:, 1]):.1f} | "
+                f"{np.median(e[:, 2]):.1f} | {np.median(e[:, 2] / e[:, 1]):.3f} | "
+                f"{drops}/{len(rows)} | {seconds[tag]:.2f} |"
             )
             if tag == "old":
                 worst_seq[name] = int(np.argmin([min(r["iou"]) for r in rows]))
         o = np.array([min(r["iou"]) for r in old[name]])
         n_ = np.array([min(r["iou"]) for r in new[name]])
         lines.append(
-            f"| {name} | new / old | worst IoU per sequence: median ratio "
-            f"{np.median(n_ / o):.3f} | | | | | | | |"
+            f"| {name} | new / old | worst IoU of a sequence: {np.median(n_ / o):.2f} "
+            f"(median) | | | | | | | | | {seconds['new'] / seconds['old']:.2f} |"
         )
     mismatch = max(
         (

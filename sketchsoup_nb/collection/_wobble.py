@@ -24,7 +24,6 @@ lowered the energy less, for no gain in IoU or stretch.
 
 import cv2
 import numpy as np
-from scipy.ndimage import zoom
 
 from .._validate import check_choice, check_finite, check_int, check_number
 from ..errors import InputError
@@ -300,17 +299,33 @@ def mls_warp(image, source, target, *, kind="similarity", grid=8, border_value=0
        sequences paper, section 6.1.
     """
     grid = check_int(grid, "grid", low=1)
-    h, w = image.shape[:2]
-    _, _, back = _inverse_grid((h, w), source, target, kind, grid, eps)
-    ny, nx = back.shape[:2]
-    back = back.reshape(-1, 2) - np.column_stack(
-        [np.tile(np.linspace(0, w - 1, nx), ny), np.repeat(np.linspace(0, h - 1, ny), nx)]
+    return _remap(
+        image, *_inverse_grid(image.shape[:2], source, target, kind, grid, eps), border_value
     )
-    # grid_mode=False aligns the corner samples with the corner pixels.
-    fields = [
-        zoom(back[:, c].reshape(ny, nx), (h / ny, w / nx), order=1, grid_mode=False)
-        for c in range(2)
-    ]
+
+
+def _linear(n_out, n_in):
+    """(n_out, n_in) linear interpolation weights: sample i at node i (n_in - 1) / (n_out - 1)."""
+    at = np.arange(n_out) * ((n_in - 1) / max(n_out - 1, 1))
+    lo = np.minimum(np.floor(at).astype(int), max(n_in - 2, 0))
+    u = at - lo
+    out = np.zeros((n_out, n_in))
+    out[np.arange(n_out), lo] = 1.0 - u
+    if n_in > 1:
+        out[np.arange(n_out), lo + 1] += u
+    return out
+
+
+def _remap(image, gx, gy, back, border_value=0):
+    """``image`` through the inverse map ``back`` given on the grid nodes ``gx`` x ``gy``."""
+    h, w = image.shape[:2]
+    ny, nx = back.shape[:2]
+    xx, yy = np.meshgrid(gx, gy)
+    shift = back - np.stack([xx, yy], axis=-1)
+    # Bilinear from the nodes, the corner nodes on the corner pixels, as two
+    # products with the small linear interpolation matrices.
+    wy, wx = _linear(h, ny), _linear(w, nx)
+    fields = [wy @ shift[..., c] @ wx.T for c in range(2)]
     jx, jy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
     map_x = (jx + fields[0]).astype(np.float32)
     map_y = (jy + fields[1]).astype(np.float32)
@@ -378,11 +393,15 @@ def warp_stretch(mask, source, target, *, kind="similarity", grid=8, eps=EPS):
     """
     grid = check_int(grid, "grid", low=1)
     mask = np.asarray(mask, bool)
-    ys, xs = np.nonzero(mask)
-    if len(ys) == 0:
+    if not mask.any():
         return 1.0
-    gx, gy, back = _inverse_grid(mask.shape, source, target, kind, grid, eps)
-    if len(gx) < 2 or len(gy) < 2:
+    return _stretch(mask, *_inverse_grid(mask.shape, source, target, kind, grid, eps))
+
+
+def _stretch(mask, gx, gy, back):
+    """:func:`warp_stretch` of the inverse map ``back`` given on the grid nodes."""
+    ys, xs = np.nonzero(mask)
+    if len(ys) == 0 or len(gx) < 2 or len(gy) < 2:
         return 1.0
     sx, sy = gx[1] - gx[0], gy[1] - gy[0]
     ddx = (back[:-1, 1:] - back[:-1, :-1] + back[1:, 1:] - back[1:, :-1]) / (2 * sx)
@@ -480,11 +499,10 @@ def within_bounds(mask, source, target, *, kind, grid, max_stretch, min_iou):
     True when the warped mask's IoU with ``mask`` is at least ``min_iou`` and
     :func:`warp_stretch` over the warped mask is at most ``max_stretch``.
     """
-    warped = warp_mask(mask, source, target, kind=kind, grid=grid)
-    return (
-        mask_iou(warped, mask) >= min_iou
-        and warp_stretch(warped, source, target, kind=kind, grid=grid) <= max_stretch
-    )
+    mask = np.asarray(mask, bool)
+    inverse = _inverse_grid(mask.shape, source, target, kind, check_int(grid, "grid", low=1), EPS)
+    warped = _remap(mask.astype(np.uint8) * 255, *inverse) > 127
+    return mask_iou(warped, mask) >= min_iou and _stretch(warped, *inverse) <= max_stretch
 
 
 def settle(contours, forward, backward, candidates, *, kind="rigid", sweeps=SWEEPS):
