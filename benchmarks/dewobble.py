@@ -174,7 +174,9 @@ def _picture(old_out, new_out, name, n, path):
     y0, y1 = max(ys.min() - 4, 0), ys.max() + 5
     x0, x1 = max(xs.min() - 4, 0), xs.max() + 5
     images = [im[y0:y1, x0:x1] for row in rows for im in row]
-    sheet = io.contact_sheet(images, columns=len(rows[0]), cell=150)
+    tags = ("aligned", "old de-wobbled", "new de-wobbled")
+    labels = [f"{tag} {k}" for tag in tags for k in range(len(rows[0]))]
+    sheet = io.contact_sheet(images, columns=len(rows[0]), labels=labels, cell=140)
     io.save_image(path, sheet)
 
 
