@@ -144,3 +144,23 @@ def test_two_images_have_nothing_to_dewobble():
     report = done.dewobble_report()
     np.testing.assert_array_equal(report["iou"], [1.0, 1.0])
     np.testing.assert_array_equal(report["stretch"], [1.0, 1.0])
+
+
+#: A smooth path of the benchmark (benchmarks/dewobble.py, horses #3): seven
+#: Weizmann horses from trotting to standing, where the paper's warp bends legs.
+HORSES = ["horse147", "horse251", "horse065", "horse034", "horse153", "horse014", "horse281"]
+
+
+@pytest.mark.shared
+def test_real_horses_stay_whole_and_get_smoother(shared):
+    from sketchsoup_nb import io
+
+    folder = shared("weizmann_horses", "fg_white")
+    images = [io.read_image(folder / f"{name}.png", mode="rgba") for name in HORSES]
+    aligned = Sequence.from_images(images, names=HORSES).align()
+    done = aligned.dewobble()
+    report = done.dewobble_report()
+    assert report["iou"].min() >= 0.95 and report["stretch"].max() <= 1.5
+    assert done.energy("dewobbled") < done.energy("aligned")
+    free = aligned.dewobble(mls="similarity", max_stretch=1e12, min_iou=0.0).dewobble_report()
+    assert free["iou"].min() < 0.8
