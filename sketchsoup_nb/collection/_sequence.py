@@ -469,16 +469,17 @@ class Sequence:
         The contour trajectories are low-passed as in the paper (10 passes,
         resampling and re-matching after each). Then each inner image is
         warped by moving least squares from its contour towards where the
-        filter took it, but only so far that its shape stays whole: all of its
-        displacements are scaled down together until the warp stretches or
-        shortens no segment by more than ``max_stretch`` and its mask keeps an
-        IoU of at least ``min_iou`` with the mask before
-        (``_wobble.bounded_targets``; the paper's figure 9 shows what
-        unbounded warps do on short paths with large pose changes). Among the
-        fractions 0, 1/4, ..., 1 of that bounded move, each image takes the
-        one that makes the trajectories smoothest (eq. 5), the correspondences
-        carried through the warps as :meth:`align` carries them through its
-        similarities (``_wobble.settle``): the energy never rises. The new
+        filter took it (after its first pass, or after all of them), but only
+        so far that its shape stays whole: all of its displacements are scaled
+        down together until the warp stretches or shortens no segment by more
+        than ``max_stretch`` and its mask keeps an IoU of at least ``min_iou``
+        with the mask before (``_wobble.bounded_targets``; the paper's figure
+        9 shows what unbounded warps do on short paths with large pose
+        changes). Among the fractions 0, 1/4, ..., 1 of these bounded moves,
+        each image takes the one that makes the trajectories smoothest (eq.
+        5), the correspondences carried through the warps as :meth:`align`
+        carries them through its similarities (``_wobble.settle``): the energy
+        never rises. The new
         stage's contours are the warped contour points, so the stage shows
         what its images show; its pair distances are those of the stage
         before.
@@ -530,13 +531,18 @@ class Sequence:
             _, tracked, _, _, _ = _wobble.dewobble_contours(
                 st.contours, st.forward, st.backward, rematch, iterations=iterations
             )
+            # Where the filter takes each point after its first pass (the stage's own
+            # correspondences) and after all passes (re-matched after each): each
+            # image may go part of the way to either, within the bounds.
+            first = _wobble.smoothing_step(st.contours, st.forward, st.backward)
             candidates = [st.contours[0][None]]
             for k in range(1, n - 1):
+                goals = tracked[k][None] if iterations == 0 else np.stack([first[k], tracked[k]])
                 candidates.append(
                     _wobble.candidate_contours(
                         st.masks[k],
                         st.contours[k],
-                        tracked[k],
+                        goals,
                         kind=mls,
                         grid=grid,
                         max_stretch=max_stretch,

@@ -15,11 +15,14 @@ and pulls tails into spikes. So the warp is bounded (issue 15): each image
 moves only so far towards its smoothed contour that the warp's local stretch
 (:func:`warp_stretch`) stays at most :data:`MAX_STRETCH` and its mask keeps
 an IoU of at least :data:`MIN_IOU` with the mask before
-(:func:`bounded_targets`), and among fractions of that move each image takes
+(:func:`bounded_targets`), and among fractions of that move, towards where
+the filter's first pass or all its passes take the contour, each image takes
 the one that makes the trajectories smoothest (:func:`settle`). Measured on
-the Weizmann horses and UCI leaves in ``benchmarks/dewobble.py``; a limit of
-each displacement by the local thickness of the shape was tried there too and
-lowered the energy less, for no gain in IoU or stretch.
+the Weizmann horses and UCI leaves in ``benchmarks/dewobble.py``: the first
+pass, which follows the stage's own correspondences, lowers the energy most
+within the bounds. A limit of each displacement by the local thickness of the
+shape was tried there too and lowered the energy less, for no gain in IoU or
+stretch.
 """
 
 import cv2
@@ -610,14 +613,16 @@ def candidate_contours(
 ):
     """The contours one image may be warped to, each within the distortion bounds.
 
-    With ``b`` the bounded target of :func:`bounded_targets`, the candidates
-    are ``source + f (b - source)`` for f in ``fractions``, kept when
-    :func:`within_bounds` holds (f = 0 and f = 1 always do).
+    For each target, with ``b`` its bounded target (:func:`bounded_targets`),
+    the candidates are ``source + f (b - source)`` for f in ``fractions``,
+    kept when :func:`within_bounds` holds (f = 0 and f = 1 always do).
 
     Parameters
     ----------
-    mask, source, target, kind, grid, max_stretch, min_iou
+    mask, source, kind, grid, max_stretch, min_iou
         As in :func:`bounded_targets`.
+    target : array-like, (M, 2) or (T, M, 2)
+        One or several goals of the contour points.
     fractions : sequence of float
         In [0, 1], increasing, the first 0.
 
@@ -631,15 +636,17 @@ def candidate_contours(
     .. [1] Smooth image sequences paper, section 6.1.
     """
     p = np.asarray(source, np.float64)
-    bounded, _ = bounded_targets(
-        mask, p, target, kind=kind, grid=grid, max_stretch=max_stretch, min_iou=min_iou
-    )
-    d = bounded - p
+    targets = np.asarray(target, np.float64)
     out = [p]
-    for f in fractions[1:]:
-        q = p + f * d
-        if f == 1.0 or within_bounds(
-            mask, p, q, kind=kind, grid=grid, max_stretch=max_stretch, min_iou=min_iou
-        ):
-            out.append(q)
+    for t in targets.reshape(-1, *p.shape):
+        bounded, _ = bounded_targets(
+            mask, p, t, kind=kind, grid=grid, max_stretch=max_stretch, min_iou=min_iou
+        )
+        d = bounded - p
+        for f in fractions[1:]:
+            q = p + f * d
+            if f == 1.0 or within_bounds(
+                mask, p, q, kind=kind, grid=grid, max_stretch=max_stretch, min_iou=min_iou
+            ):
+                out.append(q)
     return np.stack(out)
