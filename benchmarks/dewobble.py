@@ -7,8 +7,9 @@ least 4 images, exactly as in ``benchmarks/sequences.py``. Each sequence goes
 through ``coll.sequence(ids)`` twice: with the code of this tree ("new") and
 with the baseline commit 415b40a checked out at ``--baseline`` ("old", the
 similarity MLS warp of each inner image from its contour to the tracked
-contour). Each runs in a child process with its own ``PYTHONPATH`` (two
-versions of one package cannot share a process); both measure with the code
+contour; "new" bounds that warp, see ``Sequence.dewobble``). Each runs in a
+child process with its own ``PYTHONPATH`` (two versions of one package cannot
+share a process); both measure with the code
 below, on the arguments the de-wobbling passed to ``_wobble.mls_warp``:
 
 - IoU of each de-wobbled inner mask with its aligned mask;
@@ -207,8 +208,10 @@ def main(argv=None):
         f"Per data set, a random subset of {args.subset} images becomes a Collection (graph "
         f"k = 10) and {args.pairs} smooth paths of at least 4 images between random pairs are "
         "run through `coll.sequence(ids)` (M = 100, 10 filter passes), old = commit 415b40a "
-        "(similarity MLS to the tracked contour), new = this tree (rigid MLS, bounded: stretch "
-        "<= 1.5 and IoU >= 0.95 per image, the fraction of the move that makes eq. 5 lowest). "
+        "(similarity MLS to the tracked contour), new = this tree (rigid MLS towards where the "
+        "filter's first pass or all 10 take the contour, scaled down to stretch <= 1.5 and IoU "
+        ">= 0.95 per image, each image taking the fraction 0, 1/4, ..., 1 of these moves that "
+        "makes eq. 5 lowest, the correspondences carried through the warps). "
         "IoU: each de-wobbled inner mask against its aligned mask, median and worst over all "
         "inner images. Stretch: "
         "largest max(s1, 1/s2) of the singular values of the warp's Jacobian over the grid "
@@ -232,8 +235,8 @@ def main(argv=None):
             drops = int((e[:, 2] < e[:, 1]).sum())
             seconds[tag] = np.median([r["s"] for r in rows])
             lines.append(
-                f"| {name} | {tag} | {np.median(i):.3f} | {i.min():.3f} | {np.median(s):.2f} | "
-                f"{s.max():.3g} | {np.median(e[:, 0]):.1f} | {np.median(e[:, 1]):.1f} | "
+                f"| {name} | {tag} | {np.median(i):.4f} | {i.min():.4f} | {np.median(s):.2f} | "
+                f"{s.max():.4g} | {np.median(e[:, 0]):.1f} | {np.median(e[:, 1]):.1f} | "
                 f"{np.median(e[:, 2]):.1f} | {np.median(e[:, 2] / e[:, 1]):.3f} | "
                 f"{drops}/{len(rows)} | {seconds[tag]:.2f} |"
             )

@@ -479,10 +479,9 @@ class Sequence:
         each image takes the one that makes the trajectories smoothest (eq.
         5), the correspondences carried through the warps as :meth:`align`
         carries them through its similarities (``_wobble.settle``): the energy
-        never rises. The new
-        stage's contours are the warped contour points, so the stage shows
-        what its images show; its pair distances are those of the stage
-        before.
+        never rises. The new stage's contours are the warped contour points,
+        so the stage shows what its images show; its pair distances are those
+        of the stage before.
 
         Parameters
         ----------
@@ -490,8 +489,9 @@ class Sequence:
             Filter passes, each followed by resampling and re-matching
             (paper: 10).
         mls : {"rigid", "similarity"}
-            Moving-least-squares deformation of the interior (Schaefer et al.;
-            rigid bends thin parts less than similarity, issue 15).
+            Moving-least-squares deformation of the interior (Schaefer et al.).
+            Rigid scales nothing locally; within the bounds the two measured
+            alike (``benchmarks/dewobble.py``).
         grid : int
             Pixels between the nodes the inverse MLS map is evaluated on.
         max_stretch : float

@@ -130,6 +130,14 @@ def test_the_unbounded_warp_breaks_the_same_bottles(bottles):
     assert report["stretch"].max() > 1.5
 
 
+def test_no_filter_pass_leaves_the_images_as_they_were(bottles):
+    done = bottles.dewobble(iterations=0)
+    for k in range(len(bottles)):
+        np.testing.assert_array_equal(done.images[k], bottles.images[k])
+        np.testing.assert_array_equal(done.masks[k], bottles.masks[k])
+    assert done.energy("dewobbled") == pytest.approx(done.energy("aligned"))
+
+
 def test_report_needs_a_dewobbled_stage(bottles):
     with pytest.raises(InputError, match="dewobbled"):
         bottles.dewobble_report()
