@@ -454,28 +454,67 @@ class Sequence:
         )
         return self._with(stage).__with_alignment(transforms)
 
-    def dewobble(self, *, iterations=_wobble.ITERATIONS, mls="similarity", grid=8, progress=None):
-        """Reduce residual wobble: 1:2:1 trajectory filter, then an MLS warp (section 6.1).
+    def dewobble(
+        self,
+        *,
+        iterations=_wobble.ITERATIONS,
+        mls="rigid",
+        grid=8,
+        max_stretch=_wobble.MAX_STRETCH,
+        min_iou=_wobble.MIN_IOU,
+        progress=None,
+    ):
+        """Reduce residual wobble: 1:2:1 trajectory filter, then a bounded MLS warp (section 6.1).
+
+        The contour trajectories are low-passed as in the paper (10 passes,
+        resampling and re-matching after each). Then each inner image is
+        warped by moving least squares from its contour towards where the
+        filter took it (after its first pass, or after all of them), but only
+        so far that its shape stays whole: all of its displacements are scaled
+        down together until the warp stretches or shortens no segment by more
+        than ``max_stretch`` and its mask keeps an IoU of at least ``min_iou``
+        with the mask before (``_wobble.bounded_targets``; the paper's figure
+        9 shows what unbounded warps do on short paths with large pose
+        changes). Among the fractions 0, 1/4, ..., 1 of these bounded moves,
+        each image takes the one that makes the trajectories smoothest (eq.
+        5), the correspondences carried through the warps as :meth:`align`
+        carries them through its similarities (``_wobble.settle``): the energy
+        never rises. The new stage's contours are the warped contour points,
+        so the stage shows what its images show; its pair distances are those
+        of the stage before.
 
         Parameters
         ----------
         iterations : int
             Filter passes, each followed by resampling and re-matching
             (paper: 10).
-        mls : {"similarity", "rigid"}
+        mls : {"rigid", "similarity"}
             Moving-least-squares deformation of the interior (Schaefer et al.).
+            Rigid scales nothing locally; within the bounds the two measured
+            alike (``benchmarks/dewobble.py``).
         grid : int
             Pixels between the nodes the inverse MLS map is evaluated on.
+        max_stretch : float
+            Largest local stretch of each warp (see :meth:`dewobble_report`).
+        min_iou : float
+            Smallest IoU of each de-wobbled mask with the mask before.
         progress : callable or tqdm, optional
 
         Returns
         -------
         Sequence
             A new sequence with the stage ``"dewobbled"`` added; the first and
-            last images are unchanged.
+            last images are unchanged. The warp's options are kept in
+            ``settings["dewobble"]`` for :meth:`dewobble_report`.
+
+        References
+        ----------
+        .. [1] Smooth image sequences paper, section 6.1 and figure 9;
+           Schaefer, McPhail and Warren, SIGGRAPH 2006.
         """
         check_choice(mls, "mls", ("similarity", "rigid"))
         iterations = check_int(iterations, "iterations", low=0)
+        grid = check_int(grid, "grid", low=1)
         st = self.stage
         shape = st.images[0].shape[:2]
         n = len(self)
@@ -489,23 +528,42 @@ class Sequence:
                 bar.step(stage="de-wobbling")
                 return self._rematch(c, shape, ends)
 
-            contours, tracked, fwd, bwd, dist = _wobble.dewobble_contours(
+            _, tracked, _, _, _ = _wobble.dewobble_contours(
                 st.contours, st.forward, st.backward, rematch, iterations=iterations
+            )
+            # Where the filter takes each point after its first pass (the stage's own
+            # correspondences) and after all passes (re-matched after each): each
+            # image may go part of the way to either, within the bounds.
+            first = _wobble.smoothing_step(st.contours, st.forward, st.backward)
+            candidates = [st.contours[0][None]]
+            for k in range(1, n - 1):
+                goals = tracked[k][None] if iterations == 0 else np.stack([first[k], tracked[k]])
+                candidates.append(
+                    _wobble.candidate_contours(
+                        st.masks[k],
+                        st.contours[k],
+                        goals,
+                        kind=mls,
+                        grid=grid,
+                        max_stretch=max_stretch,
+                        min_iou=min_iou,
+                    )
+                )
+            candidates.append(st.contours[-1][None])
+            # How far each image goes: the smoothest trajectories (eq. 5) with the
+            # correspondences carried through the warps, as align() carries them.
+            _, contours, fwd, bwd = _wobble.settle(
+                st.contours, st.forward, st.backward, candidates, kind=mls
             )
             images, masks = list(st.images), list(st.masks)
             for k in range(1, n - 1):
                 bg = tuple(float(v) for v in self.backgrounds[k])
                 images[k] = _wobble.mls_warp(
-                    st.images[k], st.contours[k], tracked[k], kind=mls, grid=grid, border_value=bg
+                    st.images[k], st.contours[k], contours[k], kind=mls, grid=grid, border_value=bg
                 )
-                m = _wobble.mls_warp(
-                    st.masks[k].astype(np.uint8) * 255,
-                    st.contours[k],
-                    tracked[k],
-                    kind=mls,
-                    grid=grid,
+                masks[k] = _wobble.warp_mask(
+                    st.masks[k], st.contours[k], contours[k], kind=mls, grid=grid
                 )
-                masks[k] = m > 127
                 bar.step(stage="warping")
         stage = Stage(
             "dewobbled",
@@ -514,9 +572,57 @@ class Sequence:
             contours,
             fwd,
             bwd,
-            st.distances.copy() if dist is None else dist,
+            st.distances.copy(),
         )
-        return self._with(stage)
+        out = self._with(stage)
+        out.settings["dewobble"] = {"mls": mls, "grid": grid}
+        return out
+
+    def dewobble_report(self):
+        """How much de-wobbling changed each image: mask IoU and the warp's largest stretch.
+
+        Returns
+        -------
+        dict of str to ndarray of float64, (N,)
+            ``"iou"``: intersection over union of each de-wobbled mask with
+            its mask in the stage before de-wobbling (usually ``"aligned"``).
+            ``"stretch"``: the largest local stretch of the image's MLS warp
+            over the de-wobbled shape, ``max(s1, 1 / s2)`` with ``s1 >= s2``
+            the singular values of the warp's Jacobian, taken on each cell of
+            the grid the warp is evaluated on that touches the shape (1 for a
+            rigid motion, infinite for a fold; the same for the warp and its
+            inverse). The first and last images are not warped: 1.0 and 1.0.
+
+        Raises
+        ------
+        InputError
+            The sequence has no ``"dewobbled"`` stage.
+
+        References
+        ----------
+        .. [1] Smooth image sequences paper, section 6.1; issue 15's bounds
+           (IoU >= 0.95, stretch <= 1.5).
+        """
+        names = list(self.stages)
+        if "dewobbled" not in names:
+            raise InputError(
+                f"this sequence has no 'dewobbled' stage (stages {names}): call dewobble() first"
+            )
+        after = self.stages["dewobbled"]
+        before = self.stages[names[names.index("dewobbled") - 1]]
+        opts = self.settings["dewobble"]
+        n = len(self)
+        iou, stretch = np.ones(n), np.ones(n)
+        for k in range(1, n - 1):
+            iou[k] = _wobble.mask_iou(after.masks[k], before.masks[k])
+            stretch[k] = _wobble.warp_stretch(
+                after.masks[k],
+                before.contours[k],
+                after.contours[k],
+                kind=opts["mls"],
+                grid=opts["grid"],
+            )
+        return {"iou": iou, "stretch": stretch}
 
     def stabilise_colour(self):
         """Carry the end images' colours to the inner ones (section 6.2).
