@@ -79,6 +79,8 @@ TEXTURES = ("all", "ends", 3)
 
 #: Issue 15's targets.
 POP_MEDIAN, POP_WORST, ENCLOSED_SLACK, CHROMA_SLACK = 2.0, 3.0, 0.001, 0.5
+#: Coverage (0-255) from which a frame pixel counts as drawn fully opaque.
+OPAQUE = 250
 IOU_MIN, STRETCH_MAX, MS_MAX = 0.95, 1.5, 50.0
 
 #: Contact sheet: frames, columns, cell side in pixels.
@@ -129,7 +131,14 @@ def _frame_backgrounds(backgrounds, steps):
 
 def _quality(seq, steps, textures, colour):
     """The issue 15 measures of one morph; the frames too (for the contact sheet)."""
-    frames = seq.frames(steps=steps, textures=textures)
+    try:
+        rgba = seq.frames(steps=steps, textures=textures, rgba=True)
+    except TypeError:  # a morph without coverage (before issue 15)
+        rgba = None
+    if rgba is None:
+        frames = seq.frames(steps=steps, textures=textures)
+    else:
+        frames = [np.ascontiguousarray(f[..., :3]) for f in rgba]
     masks = frame_masks(frames, _frame_backgrounds(seq.backgrounds, steps))
     worst, ratios = popping(masks, steps)
     images = frame_masks(seq.images, seq.backgrounds)
@@ -148,6 +157,12 @@ def _quality(seq, steps, textures, colour):
         per_pair = chroma[:-1].reshape(-1, steps)
         junctions = np.minimum(chroma[:-1:steps], chroma[steps::steps])
         out["pair_dip"] = float(np.nanmax(junctions[:, None] - per_pair[:, 1:]))
+        if rgba is not None:
+            # The same on the pixels the morph draws fully opaque: the object's own
+            # colour, without the fading parts and soft edges laid over the paper.
+            opaque = [m & (f[..., 3] >= OPAQUE) for m, f in zip(masks, rgba, strict=True)]
+            chroma = chroma_magnitudes(frames, opaque)
+            out["dip_opaque"] = float(min(chroma[0], chroma[-1]) - np.nanmin(chroma[1:-1]))
     return out, frames, masks
 
 
@@ -216,7 +231,7 @@ def main(argv=None):
         builds.append((label, len(coll), build_s))
         keys = ("raw", "aligned", "dewobbled", "c0", "c1", "ours", "direct", "s", "n")
         stats = {k: [] for k in keys}
-        measures = ("pop", "at_image", "enc_frame", "enc_image", "dip", "pair_dip")
+        measures = ("pop", "at_image", "enc_frame", "enc_image", "dip", "pair_dip", "dip_opaque")
         q = {mode: {key: [] for key in measures} for mode in TEXTURES}
         iou, stretch = [], []
         for n, ids in enumerate(_pairs(coll, rng, args.pairs)):
@@ -377,13 +392,16 @@ def _quality_text(section, args, quality, wobble, timing, sheets, cmd):
         "last frames' (target 0), 'dip' is the median of min(ends) - min(in-between); 'within "
         "a pair' does the same for the frames strictly between two sequence images against the "
         "smaller of those two (the cross-dissolve alone, without the colour stage's own "
-        "inner images). Enclosed background cells: median over the sequences (mean).",
+        "inner images); 'opaque' does the first on the pixels the morph draws with alpha >= "
+        f"{OPAQUE}/255 (its coverage, `frames(rgba=True)`), which leaves out the parts that fade "
+        "in or out and the soft edges, laid over the paper. Enclosed background cells: median "
+        "over the sequences (mean).",
         "",
         "| data | textures | popping median | popping worst | popping pass | at an image "
         "| enclosed, worst "
         "frame | worst image | frame / image (medians) | frame <= image + 0.001 | greys out | "
-        "chroma dip | greys within a pair | dip within a pair |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "chroma dip | greys within a pair | dip within a pair | greys, opaque | dip, opaque |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for label, q in quality:
         for mode in TEXTURES:
@@ -394,7 +412,7 @@ def _quality_text(section, args, quality, wobble, timing, sheets, cmd):
             within = int(np.sum(ef <= ei + ENCLOSED_SLACK))
             ratio = np.median(ef) / np.median(ei) if np.median(ei) > 0 else np.inf
             colour = []
-            for key in ("dip", "pair_dip"):
+            for key in ("dip", "pair_dip", "dip_opaque"):
                 if r[key]:
                     dip = np.asarray(r[key])
                     colour += [f"{int(np.sum(dip > CHROMA_SLACK))}/{len(dip)}"]

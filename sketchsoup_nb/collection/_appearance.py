@@ -160,19 +160,18 @@ def from_lab(lab):
     return to_uint8(rgb)
 
 
-#: Chroma magnitude (CIELAB units) below which a colour's hue is taken as
-#: undefined: mixing it with a coloured one keeps the other's hue.
-ACHROMATIC = 1.0
-
-
 def mix_lab(lab_a, lab_b, w):
     """Mix two CIELAB colours in LCh: lightness, chroma magnitude and hue apart.
 
     ``L = (1 - w) L_a + w L_b``, ``C = (1 - w) C_a + w C_b`` and the hue
-    turns from ``h_a`` to ``h_b`` along the shorter arc. Unlike a linear mix
-    of (a, b), whose chroma passes through 0 between complementary colours,
-    the chroma of the mix is never below the smaller of the two. A colour
-    of chroma under :data:`ACHROMATIC` takes the other's hue.
+    turns from ``h_a`` to ``h_b`` along the shorter arc, by the chroma-weighted
+    share ``s = w C_b / ((1 - w) C_a + w C_b)``. Unlike a linear mix of
+    (a, b), whose chroma passes through 0 between complementary colours, the
+    chroma of the mix is never below the smaller of the two; and because the
+    hue follows the more colourful of the two, a near-grey pixel mixed with
+    a coloured one takes that one's hue (as a linear mix does) instead of
+    turning through hues that neither has. Two colours of equal chroma turn
+    evenly (``s = w``).
 
     Parameters
     ----------
@@ -208,11 +207,12 @@ def mix_lab(lab_a, lab_b, w):
     w = np.asarray(w, np.float64)
     ca, cb = np.hypot(a[..., 1], a[..., 2]), np.hypot(b[..., 1], b[..., 2])
     ha, hb = np.arctan2(a[..., 2], a[..., 1]), np.arctan2(b[..., 2], b[..., 1])
-    ha = np.where(ca < ACHROMATIC, hb, ha)
-    hb = np.where(cb < ACHROMATIC, ha, hb)
     turn = (hb - ha + np.pi) % (2 * np.pi) - np.pi
-    hue = ha + w * turn
     chroma = (1 - w) * ca + w * cb
+    share = np.divide(
+        w * cb, chroma, out=np.broadcast_to(w, chroma.shape).copy(), where=chroma > 1e-9
+    )
+    hue = ha + share * turn
     light = (1 - w) * a[..., 0] + w * b[..., 0]
     return np.stack([light, chroma * np.cos(hue), chroma * np.sin(hue)], -1).astype(np.float32)
 

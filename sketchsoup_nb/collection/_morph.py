@@ -67,6 +67,10 @@ RIM = 3.0
 #: linearly to 0 over ``SOFT_EDGE`` px.
 HARD_EDGE, SOFT_EDGE = 1.0, 1.5
 
+#: A triangle of the band outside the contour stretched beyond this many
+#: times its longest side at the source is not drawn (see ``_drawn_triangles``).
+RIM_STRETCH = 2.0
+
 
 @dataclass(frozen=True, eq=False)
 class PairMesh:
@@ -397,7 +401,7 @@ def render_side(mesh, t, layer):
     h, w = layer.alpha.shape
     rgba = np.zeros((h, w, 4), np.float32)
     v = mesh.at(t)
-    tri = mesh.triangles
+    tri = _drawn_triangles(mesh, v)
     if len(tri) == 0:
         return Layer(rgba, (0, 0, 0, 0))
     lo = np.clip(np.floor(v.min(0)).astype(int) - 1, 0, [w - 1, h - 1])
@@ -413,6 +417,31 @@ def render_side(mesh, t, layer):
     my = (m[:, 1, 0] * xs + m[:, 1, 1] * ys + m[:, 1, 2]).astype(np.float32)
     rgba[ys.astype(int), xs.astype(int)] = _remap_points(layer.rgba, mx, my)
     return Layer(rgba, (int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1])))
+
+
+def _longest_edges(v, tri):
+    corners = v[tri]
+    return np.max(np.hypot(*(corners - np.roll(corners, 1, 1)).transpose(2, 0, 1)), 1)
+
+
+def _drawn_triangles(mesh, v):
+    """The triangles a side draws at vertex positions v.
+
+    Those of the band outside the contour carry only the soft edge; one
+    stretched to more than :data:`RIM_STRETCH` times its longest side at the
+    source (where the outline of a part is pulled along, or the band bridges
+    two limbs that move apart) would smear that edge into a faint streak,
+    and is left out.
+    """
+    tri = mesh.triangles
+    if mesh.core is None or mesh.core.all():
+        return tri
+    rim = ~mesh.core
+    stretched = np.zeros(len(tri), bool)
+    stretched[rim] = _longest_edges(v, tri[rim]) > RIM_STRETCH * _longest_edges(
+        mesh.source, tri[rim]
+    )
+    return tri[~stretched]
 
 
 def blend_layers(layer_a, layer_b, w):

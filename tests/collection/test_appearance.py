@@ -98,6 +98,13 @@ def test_lch_mix_keeps_the_chroma_of_complementary_colours():
         [50, 40 * np.cos(h[0]), 40 * np.sin(h[0])], [50, 40 * np.cos(h[1]), 40 * np.sin(h[1])], 0.5
     )
     assert mid[1] > 39.9 and abs(mid[2]) < 1e-3
+    # A near-grey pixel mixed with a brown one takes the brown's hue rather
+    # than turning through green or magenta, which neither has.
+    grey = [50, 3 * np.cos(np.radians(250)), 3 * np.sin(np.radians(250))]
+    brown = [50, 30 * np.cos(np.radians(60)), 30 * np.sin(np.radians(60))]
+    for w in (0.5, 0.75, 0.9):
+        mix = mix_lab(grey, brown, w)
+        assert abs(np.degrees(np.arctan2(mix[2], mix[1])) - 60) < 30
 
 
 def _flat_sequence(colours):
