@@ -69,7 +69,7 @@ HARD_EDGE, SOFT_EDGE = 1.0, 1.5
 
 #: A triangle of the band outside the contour stretched beyond this many
 #: times its longest side at the source is not drawn (see ``_drawn_triangles``).
-RIM_STRETCH = 2.0
+RIM_STRETCH = 3.0
 
 
 @dataclass(frozen=True, eq=False)
