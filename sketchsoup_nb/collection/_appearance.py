@@ -335,6 +335,24 @@ def _inside(mask, xy):
     return ok
 
 
+def _mean_chroma(lab, mask):
+    ab = lab[mask][:, 1:]
+    return float(np.hypot(ab[:, 0], ab[:, 1]).mean()) if len(ab) else 0.0
+
+
+def _keep_chroma(lab, mask, target):
+    """Scale the object's (a, b) up, in place, so its mean chroma is at least ``target``.
+
+    The colour transfers (eq. 10) are least-squares fits, which shrink the
+    chroma of a poorly correlated pair; the mean chroma magnitude of each
+    inner image is kept at least at the ends' interpolated by position, so
+    the middle of a sequence is never greyer than its ends.
+    """
+    have = _mean_chroma(lab, mask)
+    if 0.0 < have < target:
+        lab[mask, 1:] *= target / have
+
+
 def stabilise_colours(images, masks, contours, forward, backward, *, rng=0):
     """Propagate the colours of the first and last image to the inner ones.
 
@@ -342,7 +360,10 @@ def stabilise_colours(images, masks, contours, forward, backward, *, rng=0):
     chain of dense consecutive correspondences to the first image and to the
     last; each end's colours are transferred to image k (eq. 10, L mean and
     variance), and the two results are mixed with the share ``k / (N - 1)``
-    of the last in LCh (:func:`mix_lab`).
+    of the last in LCh (:func:`mix_lab`). The object's mean chroma magnitude
+    is then kept at least at the ends' interpolated by position (chroma
+    scaled up about grey where the fits shrank it), so the middle of a
+    sequence is never greyer than its ends.
 
     Parameters
     ----------
@@ -368,6 +389,7 @@ def stabilise_colours(images, masks, contours, forward, backward, *, rng=0):
     ahead = [membrane_field(shape, contours[k], forward[k]) for k in range(n - 1)]
     behind = [membrane_field(shape, contours[k + 1], backward[k]) for k in range(n - 1)]
     labs = [to_lab(im) for im in images]
+    end_chroma = [_mean_chroma(labs[e], masks[e]) for e in (0, n - 1)]
     gen = np.random.default_rng(rng)
     out = [images[0].copy()]
     for k in range(1, n - 1):
@@ -390,7 +412,9 @@ def stabilise_colours(images, masks, contours, forward, backward, *, rng=0):
                 transfer_lab(labs[end], labs[k], sxy[ok], txy[ok], masks[end], masks[k])
             )
         # In LCh, so that complementary end colours do not grey out the middle.
-        blended = mix_lab(results[0], results[1], k / (n - 1))
+        w = k / (n - 1)
+        blended = mix_lab(results[0], results[1], w)
+        _keep_chroma(blended, masks[k], (1 - w) * end_chroma[0] + w * end_chroma[1])
         im = images[k].copy()
         im[masks[k]] = from_lab(blended)[masks[k]]
         out.append(im)
