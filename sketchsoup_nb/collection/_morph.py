@@ -58,14 +58,13 @@ INTERIOR_POINTS = 200
 CONFORM_ROUNDS = 6
 
 #: Width (px) of the band outside the silhouette that a pair mesh covers, so
-#: that the soft edge of the alpha (:data:`HARD_EDGE` + :data:`SOFT_EDGE`)
-#: is inside the mesh.
+#: that the anti-aliased edge of an image (:data:`EDGE`) is inside the mesh.
 RIM = 3.0
 
-#: The alpha of an image is 1 on its silhouette and up to ``HARD_EDGE`` px
-#: outside it (the image's own anti-aliased edge pixels), then falls
-#: linearly to 0 over ``SOFT_EDGE`` px.
-HARD_EDGE, SOFT_EDGE = 1.0, 1.5
+#: How far (px) outside its silhouette an image's edge may be anti-aliased:
+#: the pixels there are part of its layer, with the coverage they show
+#: (:func:`image_layer`).
+EDGE = 2.0
 
 #: A triangle of the band outside the contour stretched beyond this many
 #: times its longest side at the source is not drawn (see ``_drawn_triangles``).
@@ -311,33 +310,72 @@ def fold_over_fraction(mesh, t):
     return float((_signed_areas(mesh.at(t), tri) < 0).mean())
 
 
-def image_layer(image, mask):
-    """An image as a layer: its pixels, and alpha from its silhouette with a soft edge.
+def image_layer(image, mask, background=None):
+    """An image as a layer: its object's colours, and its coverage as alpha.
 
     Parameters
     ----------
     image : ndarray, (H, W, 3) uint8
     mask : ndarray of bool, (H, W)
+    background : array-like, (3,), optional
+        The image's background colour (by default the median of the pixels
+        outside the mask).
 
     Returns
     -------
     Layer
-        Alpha 1 on the silhouette and up to :data:`HARD_EDGE` px outside it
-        (where the image's own edge pixels blend into the background), then
-        down to 0 over :data:`SOFT_EDGE` px.
+        Alpha 1 on the silhouette. Within :data:`EDGE` px outside it, where an
+        image's edge is anti-aliased, each pixel is taken as the nearest
+        silhouette pixel's colour laid over the background: its colour is
+        that colour (the object's colour bled outwards) and its alpha the
+        share of it the pixel shows (its projection on the line from the
+        background to that colour), so that the layer laid over the
+        background gives the image back; a hard-edged image keeps its hard
+        edge. Carried and resampled along a chain of warps, the image's own
+        edge pixels (part background) would show as a pale halo round the
+        object.
 
     Examples
     --------
     >>> import numpy as np
     >>> mask = np.zeros((9, 9), bool)
     >>> mask[3:6, 3:6] = True
-    >>> layer = image_layer(np.zeros((9, 9, 3), np.uint8), mask)
+    >>> image = np.full((9, 9, 3), 255, np.uint8)
+    >>> image[mask] = (15, 15, 255)
+    >>> image[4, 6] = (195, 195, 255)  # a quarter covered
+    >>> layer = image_layer(image, mask)
     >>> [round(float(a), 2) for a in layer.alpha[4, 4:]]
-    [1.0, 1.0, 1.0, 0.33, 0.0]
+    [1.0, 1.0, 0.25, 0.0, 0.0]
+    >>> layer.rgb[4, 6].tolist()
+    [15.0, 15.0, 255.0]
     """
-    outside = cv2.distanceTransform((~np.asarray(mask, bool)).astype(np.uint8), cv2.DIST_L2, 5)
-    alpha = np.clip(1.0 - (outside - HARD_EDGE) / SOFT_EDGE, 0.0, 1.0).astype(np.float32)
-    rgba = np.dstack([np.asarray(image, np.float32), alpha])
+    mask = np.asarray(mask, bool)
+    rgb = np.asarray(image, np.float32).copy()
+    alpha = mask.astype(np.float32)
+    if not mask.any():
+        return Layer(np.dstack([rgb, alpha]), (0, 0, 0, 0))
+    if background is None:
+        background = np.median(rgb[~mask], axis=0) if (~mask).any() else np.full(3, 255.0)
+    bg = np.asarray(background, np.float32).reshape(3)
+    outside, nearest = cv2.distanceTransformWithLabels(
+        (~mask).astype(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
+    )
+    band = ~mask & (outside <= EDGE)
+    if band.any():
+        # Labels number the silhouette's pixels in row-major order.
+        rows, cols = np.nonzero(mask)
+        colour = rgb[rows[nearest[band] - 1], cols[nearest[band] - 1]]
+        towards = colour - bg
+        norm = (towards * towards).sum(1)
+        share = np.divide(
+            ((rgb[band] - bg) * towards).sum(1),
+            norm,
+            out=np.zeros(len(norm), np.float32),
+            where=norm > 1.0,
+        )
+        rgb[band] = colour
+        alpha[band] = np.clip(share, 0.0, 1.0)
+    rgba = np.dstack([rgb, alpha])
     return Layer(rgba, _box_of(alpha > 0))
 
 
@@ -593,7 +631,7 @@ def iter_morph(images, masks, meshes, backgrounds, *, steps=8, textures="all", r
 
     def layer(k):
         if k not in layers:
-            layers[k] = image_layer(images[k], masks[k])
+            layers[k] = image_layer(images[k], masks[k], backgrounds[k])
         return layers[k]
 
     for lo, hi in zip(anchors[:-1], anchors[1:], strict=True):

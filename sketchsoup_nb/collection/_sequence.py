@@ -781,8 +781,8 @@ class Sequence:
         """
         steps = check_int(steps, "steps", low=1)
         meshes = self.direct_meshes()
-        a = _morph.image_layer(self.images[0], self.masks[0])
-        b = _morph.image_layer(self.images[-1], self.masks[-1])
+        a = _morph.image_layer(self.images[0], self.masks[0], self.backgrounds[0])
+        b = _morph.image_layer(self.images[-1], self.masks[-1], self.backgrounds[-1])
         bg0, bg1 = self.backgrounds[0], self.backgrounds[-1]
         frames = [self.images[0]]
         for i in range(1, steps):
