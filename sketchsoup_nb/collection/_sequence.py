@@ -190,7 +190,9 @@ class Sequence:
     notes : tuple of str
         What was skipped and why (for example colour stabilisation of masks).
     settings : dict
-        M, kind, max_distance: how contours were sampled and matched.
+        M, kind, max_distance: how contours were sampled and matched; after
+        :meth:`dewobble`, ``"dewobble"`` (its ``mls`` and ``grid``), which
+        :meth:`dewobble_report` reads.
 
     References
     ----------
