@@ -468,9 +468,20 @@ def _unsafe_member(name):
     return None
 
 
+#: Longest member name (characters) and path component an archive may hold.
+MAX_MEMBER_NAME, MAX_COMPONENT = 1024, 255
+
+#: Most bytes :func:`extract` writes by default (the datasets are far smaller).
+MAX_EXTRACT_BYTES = 8 * 2**30
+
+#: Bytes copied at a time while extracting.
+_EXTRACT_CHUNK = 1 << 20
+
+
 def _inside(root, path):
+    """Whether ``path``, with every link in it resolved, lies inside the real folder ``root``."""
     try:
-        Path(os.path.abspath(path)).relative_to(root)
+        Path(os.path.realpath(path)).relative_to(root)
     except ValueError:
         return False
     return True
@@ -478,47 +489,113 @@ def _inside(root, path):
 
 def _refuse(archive, name, why):
     return FormatError(
-        f"archive '{archive}' holds a member {name!r} that would be written outside the "
-        f"destination ({why}); nothing was extracted. Such an archive is unsafe: delete it."
+        f"archive '{archive}' holds a member {str(name)[:200]!r} that would be written outside "
+        f"the destination ({why}); nothing was extracted. Such an archive is unsafe: delete it."
     )
 
 
-def _extract_zip(archive, dest, root):
+def _check_name(archive, name):
+    why = _unsafe_member(name)
+    if why is None and len(name) > MAX_MEMBER_NAME:
+        why = f"its name is {len(name)} characters long, more than {MAX_MEMBER_NAME}"
+    if why is None and any(len(part) > MAX_COMPONENT for part in re.split(r"[/\\]", name)):
+        why = f"a part of its name is longer than {MAX_COMPONENT} characters"
+    if why:
+        raise _refuse(archive, name, why)
+
+
+def _too_big(archive, total, max_bytes):
+    return FormatError(
+        f"archive '{archive}' unpacks to more than {max_bytes / 2**20:.0f} MiB "
+        f"({total / 2**20:.0f} MiB or more): refused as a possible archive bomb. If you trust "
+        "it, pass a larger max_bytes to extract."
+    )
+
+
+class _Writer:
+    """Writes members below the real destination, never through a link, within a byte budget."""
+
+    def __init__(self, archive, root, max_bytes):
+        self.archive, self.root, self.max_bytes, self.written = archive, root, max_bytes, 0
+
+    def _target(self, name):
+        target = self.root.joinpath(*[p for p in re.split(r"[/\\]", name) if p not in ("", ".")])
+        # The parent, with every existing link in it resolved, must be inside the
+        # destination: a link already on disk must not carry a member out.
+        if not _inside(self.root, target.parent) or target.is_symlink():
+            raise _refuse(self.archive, name, "a link on disk leads out of the destination")
+        return target
+
+    def folder(self, name):
+        target = self._target(name)
+        target.mkdir(parents=True, exist_ok=True)
+        if not _inside(self.root, target):
+            raise _refuse(self.archive, name, "a link on disk leads out of the destination")
+
+    def file(self, name, source):
+        target = self._target(name)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        if not _inside(self.root, target.parent):
+            raise _refuse(self.archive, name, "a link on disk leads out of the destination")
+        flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_NOFOLLOW", 0)
+        with os.fdopen(os.open(target, flags, 0o644), "wb") as out:
+            while chunk := source.read(_EXTRACT_CHUNK):
+                self.written += len(chunk)
+                if self.written > self.max_bytes:
+                    raise _too_big(self.archive, self.written, self.max_bytes)
+                out.write(chunk)
+
+
+def _extract_zip(archive, root, max_bytes):
     with zipfile.ZipFile(archive) as zf:
-        for info in zf.infolist():
-            why = _unsafe_member(info.filename)
-            if why is None and not _inside(root, root / info.filename):
-                why = "it resolves outside the destination"
-            if why:
-                raise _refuse(archive, info.filename, why)
-        zf.extractall(dest)
+        infos = zf.infolist()
+        for info in infos:
+            _check_name(archive, info.filename)
+            # A zip marks a symbolic link by the Unix mode in its external attributes.
+            if (info.external_attr >> 16) & 0o170000 == 0o120000:
+                raise _refuse(
+                    archive,
+                    info.filename,
+                    "it is a link, which could point outside; "
+                    "links are refused (the datasets hold none)",
+                )
+        declared = sum(i.file_size for i in infos)
+        if declared > max_bytes:
+            raise _too_big(archive, declared, max_bytes)
+        writer = _Writer(archive, root, max_bytes)
+        for info in infos:
+            if info.is_dir():
+                writer.folder(info.filename)
+            else:
+                with zf.open(info) as source:
+                    writer.file(info.filename, source)
 
 
-def _extract_tar(archive, dest, root):
+def _extract_tar(archive, root, max_bytes):
     with tarfile.open(archive, "r:*") as tf:
         members = tf.getmembers()
         for m in members:
-            why = _unsafe_member(m.name)
-            if why is None and not _inside(root, root / m.name):
-                why = "it resolves outside the destination"
-            if why is None and (m.issym() or m.islnk()):
-                base = root if m.islnk() else (root / m.name).parent
-                if m.linkname.startswith("/") or not _inside(root, base / m.linkname):
-                    why = f"it links to {m.linkname!r}, outside the destination"
-            if why is None and (m.isdev() or m.isfifo()):
-                why = "it is a device or a pipe"
-            if why:
-                raise _refuse(archive, m.name, why)
-        # The checks above come first so that a bad archive writes nothing;
-        # the "data" filter (Python >= 3.11.4) is the second line of defence.
-        if hasattr(tarfile, "data_filter"):
-            tf.extractall(dest, members=members, filter="data")
-        else:  # pragma: no cover - Python 3.11.0 to 3.11.3
-            tf.extractall(dest, members=members)
-
-
-#: Raised by tarfile's extraction filters; absent before Python 3.11.4.
-_TAR_FILTER_ERROR = getattr(tarfile, "FilterError", ())
+            _check_name(archive, m.name)
+            if m.issym() or m.islnk():
+                # Resolving a link chain is where extraction filters have been
+                # bypassed (CVE-2025-4517): refuse links altogether.
+                raise _refuse(
+                    archive,
+                    m.name,
+                    f"it links to {m.linkname[:200]!r}, which could point "
+                    "outside; links are refused (the datasets hold none)",
+                )
+            if not (m.isfile() or m.isdir()):
+                raise _refuse(archive, m.name, "it is a device, a pipe or another special file")
+        declared = sum(m.size for m in members if m.isfile())
+        if declared > max_bytes:
+            raise _too_big(archive, declared, max_bytes)
+        writer = _Writer(archive, root, max_bytes)
+        for m in members:
+            if m.isdir():
+                writer.folder(m.name)
+            else:
+                writer.file(m.name, tf.extractfile(m))
 
 
 def _is_tar(path):
@@ -529,14 +606,21 @@ def _is_tar(path):
         return False
 
 
-def extract(archive, dest):
+def extract(archive, dest, *, max_bytes=MAX_EXTRACT_BYTES):
     """Unpack a zip or tar archive (plain, gzip, bzip2 or xz) into ``dest``.
 
     The format is read from the file's content, not its name. Every member
     is checked before anything is written: absolute paths, ``..``
-    components, links pointing outside ``dest``, and device files make the
-    whole archive be refused. Tar archives are then extracted with
-    ``filter="data"``.
+    components, names longer than :data:`MAX_MEMBER_NAME` characters (or a
+    part longer than :data:`MAX_COMPONENT`), links of any kind (the
+    datasets hold none, and resolving link chains is how extraction
+    filters have been bypassed), device files and pipes make the whole
+    archive be refused, as does a declared size above ``max_bytes``. Then
+    each member is written by this function, not by ``tarfile`` or
+    ``zipfile``: only below the real (links resolved) ``dest``, never
+    through a link already on disk, and never more than ``max_bytes`` in
+    all (a size that lies is caught while writing). This holds on every
+    Python the package supports, whatever its ``tarfile`` filters do.
 
     Parameters
     ----------
@@ -544,6 +628,8 @@ def extract(archive, dest):
         The archive file.
     dest : str or os.PathLike
         The folder to unpack into (created).
+    max_bytes : int
+        Most bytes to write (default :data:`MAX_EXTRACT_BYTES`, 8 GiB).
 
     Returns
     -------
@@ -555,8 +641,9 @@ def extract(archive, dest):
     InputError
         ``archive`` does not exist.
     FormatError
-        The file is not a zip or tar archive, is damaged or truncated, or
-        holds a member that would escape ``dest``.
+        The file is not a zip or tar archive, is damaged or truncated,
+        holds a member that would escape ``dest``, or unpacks to more than
+        ``max_bytes``.
 
     Examples
     --------
@@ -568,25 +655,21 @@ def extract(archive, dest):
     archive = Path(archive)
     if not archive.is_file():
         raise InputError(f"archive '{archive}' does not exist or is not a file")
+    max_bytes = check_int(max_bytes, "max_bytes", low=0)
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
-    root = Path(os.path.abspath(dest))
+    root = Path(os.path.realpath(dest))
     damaged = f"archive '{archive}' is damaged or truncated; delete it and download it again"
     try:
         if zipfile.is_zipfile(archive):
-            _extract_zip(archive, dest, root)
+            _extract_zip(archive, root, max_bytes)
         elif _is_tar(archive):
-            _extract_tar(archive, dest, root)
+            _extract_tar(archive, root, max_bytes)
         else:
             raise FormatError(
                 f"'{archive}' is not a zip or tar archive (or is damaged): "
                 "delete it and download it again"
             )
-    except _TAR_FILTER_ERROR as err:
-        raise FormatError(
-            f"archive '{archive}' holds an unsafe member ({err}); it was refused part-way: "
-            f"delete the archive and the folder '{dest}'"
-        ) from err
     except (zipfile.BadZipFile, tarfile.TarError, EOFError, zlib.error, lzma.LZMAError) as err:
         raise FormatError(f"{damaged} ({err})") from err
     except OSError as err:

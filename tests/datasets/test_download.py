@@ -336,6 +336,112 @@ def test_link_out_of_a_tar_is_refused(tmp_path):
         extract(archive, tmp_path / "out")
 
 
+def test_a_symlink_chain_longer_than_path_max_writes_nothing_outside(tmp_path):
+    # The shape of CVE-2025-4517: a chain of links whose resolved path is longer
+    # than PATH_MAX, then a link through it and a file written through that.
+    archive = tmp_path / "chain.tar"
+    outside = tmp_path / "victim.txt"
+    outside.write_text("mine")
+    step = "d" * 200
+    with tarfile.open(archive, "w") as tf:
+        path = ""
+        for i in range(20):
+            info = tarfile.TarInfo(f"{path}{step}")
+            info.type = tarfile.DIRTYPE
+            tf.addfile(info)
+            link = tarfile.TarInfo(f"{path}l{i}")
+            link.type = tarfile.SYMTYPE
+            link.linkname = step
+            tf.addfile(link)
+            path += f"l{i}/"
+        escape = tarfile.TarInfo("escape")
+        escape.type = tarfile.SYMTYPE
+        escape.linkname = path + "../" * 21 + "victim.txt"
+        tf.addfile(escape)
+        data = tarfile.TarInfo("escape")
+        data.size = 4
+        tf.addfile(data, io.BytesIO(b"evil"))
+    with pytest.raises(FormatError, match="link"):
+        extract(archive, tmp_path / "out")
+    assert outside.read_text() == "mine"
+    assert not any((tmp_path / "out").iterdir())
+
+
+def test_hard_links_and_special_files_in_a_tar_are_refused(tmp_path):
+    for kind in (tarfile.LNKTYPE, tarfile.FIFOTYPE, tarfile.CHRTYPE):
+        archive = tmp_path / f"k{kind!r}.tar"
+        with tarfile.open(archive, "w") as tf:
+            info = tarfile.TarInfo("fine.txt")
+            info.size = 2
+            tf.addfile(info, io.BytesIO(b"ok"))
+            odd = tarfile.TarInfo("odd")
+            odd.type = kind
+            odd.linkname = "fine.txt"
+            tf.addfile(odd)
+        with pytest.raises(FormatError, match="odd"):
+            extract(archive, tmp_path / "out")
+        assert not (tmp_path / "out" / "fine.txt").exists()
+
+
+def test_a_symlink_in_a_zip_is_refused(tmp_path):
+    archive = tmp_path / "link.zip"
+    with zipfile.ZipFile(archive, "w") as zf:
+        info = zipfile.ZipInfo("passwd")
+        info.external_attr = 0o120777 << 16
+        zf.writestr(info, "/etc/passwd")
+    with pytest.raises(FormatError, match="link"):
+        extract(archive, tmp_path / "out")
+    assert not (tmp_path / "out" / "passwd").exists()
+
+
+def test_overlong_member_names_are_refused(tmp_path):
+    for name in ("a" * 300 + ".txt", "/".join(["d" * 100] * 12) + "/x.txt"):
+        archive = make_tar(tmp_path / "long.tar", {name: b"x"}, "w")
+        with pytest.raises(FormatError, match="long"):
+            extract(archive, tmp_path / "out")
+
+
+def test_archive_bombs_are_refused_before_filling_the_disk(tmp_path):
+    with zipfile.ZipFile(tmp_path / "bomb.zip", "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("zeros.bin", bytes(5_000_000))
+    assert (tmp_path / "bomb.zip").stat().st_size < 50_000
+    with pytest.raises(FormatError, match="bomb"):
+        extract(tmp_path / "bomb.zip", tmp_path / "out", max_bytes=1_000_000)
+    assert not (tmp_path / "out" / "zeros.bin").exists()
+    tar = make_tar(tmp_path / "bomb.tar.gz", {"a.bin": bytes(3_000_000), "b": bytes(10)})
+    with pytest.raises(FormatError, match="bomb"):
+        extract(tar, tmp_path / "out2", max_bytes=1_000_000)
+    # Within the budget, the same archives unpack.
+    assert (
+        extract(tar, tmp_path / "out3", max_bytes=4_000_000) / "a.bin"
+    ).stat().st_size == 3_000_000
+
+
+def test_a_zip_that_lies_about_its_size_is_stopped_while_writing(tmp_path):
+    archive = tmp_path / "liar.zip"
+    with zipfile.ZipFile(archive, "w", zipfile.ZIP_STORED) as zf:
+        zf.writestr("big.bin", bytes(2_000_000))
+    raw = bytearray(archive.read_bytes())
+    # Claim 10 bytes in the central directory (the size the budget is checked on).
+    cd = raw.rfind(b"PK\x01\x02")
+    raw[cd + 24 : cd + 28] = (10).to_bytes(4, "little")
+    archive.write_bytes(bytes(raw))
+    with pytest.raises(FormatError):
+        extract(archive, tmp_path / "out", max_bytes=1_000_000)
+
+
+def test_a_link_already_in_the_destination_does_not_carry_members_out(tmp_path):
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "d").symlink_to(elsewhere, target_is_directory=True)
+    archive = make_tar(tmp_path / "a.tar", {"d/planted.txt": b"evil"}, "w")
+    with pytest.raises(FormatError, match="outside"):
+        extract(archive, out)
+    assert not (elsewhere / "planted.txt").exists()
+
+
 def test_path_traversal_in_a_zip_is_refused(tmp_path):
     with zipfile.ZipFile(tmp_path / "bad.zip", "w") as zf:
         zf.writestr("../evil.txt", b"evil")
