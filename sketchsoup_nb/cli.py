@@ -7,6 +7,7 @@ interrupted command exits with 130.
 
 import argparse
 import html
+import os
 import sys
 import time
 from pathlib import Path
@@ -85,6 +86,75 @@ def cmd_samples(args):
     return 0
 
 
+# -- outputs ----------------------------------------------------------------------------------
+
+
+def _inputs_of(*paths):
+    """The real paths of the given files, and of the images directly in the given folders."""
+    from .io import IMAGE_EXTENSIONS
+
+    out = set()
+    for p in paths:
+        if p is None:
+            continue
+        p = Path(p)
+        if p.is_dir():
+            out.update(
+                os.path.realpath(q)
+                for q in p.iterdir()
+                if q.is_file() and q.suffix.lower() in IMAGE_EXTENSIONS
+            )
+        elif p.exists():
+            out.add(os.path.realpath(p))
+    return out
+
+
+def _check_outputs(args, outputs, inputs=()):
+    """Refuse, before any work, an output that would destroy something.
+
+    Parameters
+    ----------
+    outputs : list of (path or None, option, extensions)
+        Each file the command will write, the option that named it and the
+        file name endings it may have.
+    inputs : iterable of path
+        Files and folders the command reads; no output may be one of them
+        (or one of a folder's files), even with ``--force``.
+
+    Raises
+    ------
+    InputError
+        A wrong extension, an output that is an input, a folder, or an
+        existing file without ``--force``.
+    """
+    from .errors import InputError
+
+    read = _inputs_of(*inputs)
+    seen = set()
+    for path, option, extensions in outputs:
+        if path is None:
+            continue
+        out = Path(path)
+        if out.suffix.lower() not in extensions:
+            raise InputError(
+                f"{option} '{out}' must end in {' or '.join(extensions)}, got "
+                f"{out.suffix or 'no extension'}"
+            )
+        real = os.path.realpath(out)
+        if real in read:
+            raise InputError(
+                f"{option} '{out}' is one of the command's inputs; it would be overwritten. "
+                "Write somewhere else"
+            )
+        if real in seen:
+            raise InputError(f"{option} '{out}' is also another output of the command")
+        seen.add(real)
+        if out.is_dir():
+            raise InputError(f"{option} '{out}' is a folder; give a file name")
+        if out.exists() and not getattr(args, "force", False):
+            raise InputError(f"{option} '{out}' exists; pass --force to overwrite it")
+
+
 # -- register -------------------------------------------------------------------------------
 
 
@@ -92,6 +162,7 @@ def cmd_register(args):
     from . import io
     from .sketch import register
 
+    _check_outputs(args, [(args.out, "--out", (".npz",))], [*args.sketches, args.correspondences])
     source = args.sketches[0] if len(args.sketches) == 1 else args.sketches
     sketches = io.load_sketches(source, size=args.size)
     t0 = time.perf_counter()
@@ -130,6 +201,7 @@ def cmd_render(args):
     from .errors import InputError
     from .sketch import SketchSpace
 
+    _check_outputs(args, [(args.out, "--out", io.IMAGE_EXTENSIONS)], [args.space])
     space = SketchSpace.load(args.space)
     if (args.at is None) == (args.weights is None):
         raise InputError("give exactly one of --at X,Y (a point of the design space) or --weights")
@@ -148,6 +220,7 @@ def cmd_tour(args):
     from . import io
     from .sketch import SketchSpace
 
+    _check_outputs(args, [(args.out, "--out", io.ANIMATION_EXTENSIONS)], [args.space])
     space = SketchSpace.load(args.space)
     n = len(space.tour_path(args.steps))
     with _progress("tour", n, quiet=args.quiet) as bar:
@@ -159,6 +232,19 @@ def cmd_tour(args):
 
 
 # -- collections (smooth-sequences paper, sections 4 and 5.1) ----------------------------------
+
+
+def _collection_outputs(args, *outputs):
+    """:func:`_check_outputs` for a collection command: its folder and cache are inputs."""
+    _check_outputs(args, list(outputs), [args.folder, args.cache])
+
+
+def _sequence_outputs(args):
+    from . import io
+
+    _collection_outputs(
+        args, (args.ids, "--ids", (".txt", ".json")), (args.sheet, "--sheet", io.IMAGE_EXTENSIONS)
+    )
 
 
 def _open_collection(args, bar):
@@ -228,6 +314,7 @@ def _ids_list(text, name):
 
 
 def cmd_path(args):
+    _sequence_outputs(args)
     with _progress("path", quiet=args.quiet) as bar:
         coll = _open_collection(args, bar)
         ids = coll.smooth_path(args.source, args.target, progress=bar)
@@ -237,6 +324,7 @@ def cmd_path(args):
 
 
 def cmd_anchors(args):
+    _sequence_outputs(args)
     with _progress("anchors", quiet=args.quiet) as bar:
         coll = _open_collection(args, bar)
         ids = coll.smooth_tour(
@@ -251,6 +339,7 @@ def cmd_anchors(args):
 
 
 def cmd_explore(args):
+    _sequence_outputs(args)
     with _progress("explore", quiet=args.quiet) as bar:
         coll = _open_collection(args, bar)
         ids = coll.explore(args.start, args.length, args.beam, progress=bar)
@@ -273,6 +362,11 @@ def _textures(text):
 def cmd_morph(args):
     from . import io
 
+    _collection_outputs(
+        args,
+        (args.out, "--out", io.ANIMATION_EXTENSIONS),
+        (args.figure, "--figure", io.IMAGE_EXTENSIONS),
+    )
     with _progress("morph", quiet=args.quiet) as bar:
         coll = _open_collection(args, bar)
         if args.via:
@@ -298,6 +392,7 @@ def cmd_morph(args):
 def cmd_flipbook(args):
     from . import io
 
+    _collection_outputs(args, (args.out, "--out", io.ANIMATION_EXTENSIONS))
     with _progress("flipbook", quiet=args.quiet) as bar:
         coll = _open_collection(args, bar)
         ids = coll.explore(args.start, args.length, args.beam, progress=bar)
@@ -668,6 +763,7 @@ def build_parser():
     p = sub.add_parser("register", help="register sketches (SketchSoup section 3), save a space")
     p.add_argument("sketches", nargs="+", help="a folder of sketches, or two or more image files")
     p.add_argument("--out", required=True, help="the .npz file to write")
+    p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     p.add_argument("--correspondences", help="JSON file of user correspondences (the picker's)")
     p.add_argument("--size", type=int, help="longest side of the common canvas in pixels")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -683,11 +779,13 @@ def build_parser():
     p.add_argument("--mode", choices=("blend", "single"), default="blend")
     p.add_argument("--source", type=int, help="with --mode single: whose strokes to show")
     p.add_argument("--out", required=True, help="PNG file to write")
+    p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("tour", help="a GIF or MP4 loop through the design space")
     p.add_argument("space", help="a .npz written by 'register'")
     p.add_argument("--out", required=True, help=".gif or .mp4 to write")
+    p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     p.add_argument("--steps", type=int, default=12, help="frames between two sketches")
     p.add_argument("--k", type=float, default=2.0)
     p.add_argument("--fps", type=float, default=12.0)
@@ -704,6 +802,10 @@ def build_parser():
         p.add_argument("--k", type=int, default=10, help="nearest neighbours per image")
         p.add_argument("--scheduler", help="a Dask scheduler address, tcp://host:port")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
+        if ids_default is not None:
+            p.add_argument(
+                "--force", action="store_true", help="overwrite the output files if they exist"
+            )
         if ids_default:
             p.add_argument(
                 "--ids", default=f"{ids_default}.txt", help="ids out: .txt one per line, or .json"

@@ -107,3 +107,46 @@ def test_register_bad_input_is_one_line(tmp_path):
     (tmp_path / "empty").mkdir()
     r = run("register", str(tmp_path / "empty"), "--out", str(tmp_path / "s.npz"), "--quiet")
     assert r.returncode == 2 and "no images" in r.stderr and "Traceback" not in r.stderr
+
+
+def _sketches(tmp_path):
+    data = ss.datasets.synthetic_sketches("lamp", views=3, seed=2, size=96)
+    folder = tmp_path / "mine"
+    data.save(folder)
+    return folder
+
+
+def test_register_never_overwrites_an_input_sketch(tmp_path, capsys):
+    folder = _sketches(tmp_path)
+    sketch = io.list_images(folder)[0]
+    before = sketch.read_bytes()
+    for out in (sketch, sketch.with_suffix(".npz")):
+        if out.suffix == ".png":
+            # The case: --out is one of the user's drawings.
+            code = cli.main(["register", str(folder), "--out", str(out), "--force", "--quiet"])
+            assert code == 2
+    assert sketch.read_bytes() == before
+    err = capsys.readouterr().err
+    assert "must end in .npz" in err
+
+
+def test_existing_outputs_are_overwritten_only_with_force(tmp_path, capsys):
+    folder = _sketches(tmp_path)
+    space = tmp_path / "space.npz"
+    space.write_bytes(b"the user's own file")
+    assert cli.main(["register", str(folder), "--out", str(space), "--quiet"]) == 2
+    assert space.read_bytes() == b"the user's own file"
+    assert "exists; pass --force" in capsys.readouterr().err
+    assert cli.main(["register", str(folder), "--out", str(space), "--quiet", "--force"]) == 0
+    assert ss.SketchSpace.load(space).n == 3
+    out = tmp_path / "r.png"
+    out.write_bytes(b"x")
+    assert cli.main(["render", str(space), "--weights", "1,0,0", "--out", str(out)]) == 2
+    assert out.read_bytes() == b"x"
+    assert (
+        cli.main(["render", str(space), "--weights", "1,0,0", "--out", str(out), "--force"]) == 0
+    )
+    assert io.read_image(out).shape[:2] == (96, 96)
+    # A wrong extension is refused before any work.
+    assert cli.main(["tour", str(space), "--out", str(tmp_path / "t.png")]) == 2
+    assert "must end in .gif or .mp4" in capsys.readouterr().err

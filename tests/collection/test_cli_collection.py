@@ -117,3 +117,28 @@ def test_bad_ids_are_one_line_exit_2(fish, capsys):
         ]
     )
     assert rc == 2 and "more than once" in capsys.readouterr().err
+
+
+def test_collection_outputs_never_overwrite_inputs_and_ask_for_force(fish, capsys):
+    where, data = fish
+    common = ["--cache", str(where / "c.sqlite"), "--k", "4", "--quiet"]
+    a, b = data.names[:2]
+    image = sorted((where / "fish").iterdir())[0]
+    before = image.read_bytes()
+    args = ["path", str(where / "fish"), *common, "--from", a, "--to", b]
+    # The contact sheet aimed at one of the collection's images, even with --force.
+    assert main([*args, "--ids", str(where / "q.txt"), "--sheet", str(image), "--force"]) == 2
+    assert image.read_bytes() == before
+    assert "inputs" in capsys.readouterr().err
+    # The cache is an input too.
+    assert main([*args, "--ids", str(where / "c.sqlite"), "--sheet", str(where / "q.png")]) == 2
+    assert "must end in .txt or .json" in capsys.readouterr().err
+    # A second run onto the same files needs --force.
+    outs = ["--ids", str(where / "r.txt"), "--sheet", str(where / "r.png")]
+    assert main([*args, *outs]) == 0
+    (where / "r.txt").write_text("mine\n")
+    assert main([*args, *outs]) == 2
+    assert (where / "r.txt").read_text() == "mine\n"
+    assert "pass --force" in capsys.readouterr().err
+    assert main([*args, *outs, "--force"]) == 0
+    assert (where / "r.txt").read_text().split()[0] == a
