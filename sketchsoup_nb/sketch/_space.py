@@ -14,6 +14,7 @@ References
 
 import json
 import zipfile
+import zlib
 from pathlib import Path
 
 import cv2
@@ -30,6 +31,48 @@ from ._warp import DenseInterpolator, Mesh
 
 FORMAT = "sketchsoup_nb.SketchSpace"
 VERSION = 1
+
+
+#: Most bytes one array of a saved space may hold, and all of them together,
+#: as their headers declare (checked before anything is read: a 600-byte file
+#: can claim terabytes).
+MAX_ARRAY_BYTES, MAX_SPACE_BYTES = 2**31, 2**33
+
+
+def _check_array_sizes(path):
+    """Refuse a saved space whose arrays' headers claim more than the caps, before reading.
+
+    Raises
+    ------
+    FormatError
+        An array of object dtype, a header that cannot be read, or declared
+        sizes over :data:`MAX_ARRAY_BYTES` (one) or :data:`MAX_SPACE_BYTES`
+        (all).
+    """
+    total = 0
+    with zipfile.ZipFile(path) as zf:
+        for info in zf.infolist():
+            with zf.open(info) as f:
+                try:
+                    version = np.lib.format.read_magic(f)
+                    if version == (1, 0):
+                        shape, _, dtype = np.lib.format.read_array_header_1_0(f)
+                    else:
+                        shape, _, dtype = np.lib.format.read_array_header_2_0(f)
+                except (ValueError, SyntaxError, TypeError, EOFError) as exc:
+                    raise FormatError(
+                        f"'{path}' field {info.filename!r} has no readable array header ({exc})"
+                    ) from None
+            if dtype.hasobject:
+                raise FormatError(f"'{path}' field {info.filename!r} holds Python objects")
+            size = int(np.prod(shape, dtype=object)) * dtype.itemsize
+            total += size
+            if size > MAX_ARRAY_BYTES or total > MAX_SPACE_BYTES:
+                raise FormatError(
+                    f"'{path}' field {info.filename!r} claims a {shape} array of {dtype} "
+                    f"({size / 2**30:.1f} GiB): more than a sketch space holds; it is damaged "
+                    "or crafted"
+                )
 
 
 class SketchSpace:
@@ -437,12 +480,18 @@ class SketchSpace:
         path = Path(path)
         if not path.is_file():
             raise InputError(f"sketch space file '{path}' does not exist")
+        field = "the archive"
         try:
+            _check_array_sizes(path)
             with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-        except (zipfile.BadZipFile, EOFError, OSError, ValueError) as exc:
+                data = {}
+                for field in z.files:
+                    data[field] = z[field]
+        except FormatError:
+            raise
+        except (zipfile.BadZipFile, EOFError, OSError, ValueError, zlib.error) as exc:
             raise FormatError(
-                f"'{path}' is not a readable sketch space (truncated or corrupt: {exc})"
+                f"'{path}' is not a readable sketch space (truncated or corrupt at {field}: {exc})"
             ) from None
         if "format" not in data or str(data["format"]) != FORMAT:
             raise FormatError(f"'{path}' is not a sketchsoup_nb sketch space")
@@ -505,3 +554,17 @@ class SketchSpace:
             ) from None
         except FormatError as exc:
             raise FormatError(f"sketch space file '{path}': {exc}") from None
+        except (
+            ValueError,
+            TypeError,
+            IndexError,
+            AttributeError,
+            OverflowError,
+            InputError,
+            RecursionError,
+        ) as exc:
+            # Crafted or damaged fields (JSON, shapes, indices): never a raw error.
+            raise FormatError(
+                f"sketch space file '{path}' has a damaged field ({type(exc).__name__}: "
+                f"{str(exc)[:200]}): register the sketches again"
+            ) from None
