@@ -131,6 +131,11 @@ def list_images(folder, *, name="folder"):
     return files
 
 
+#: Largest image file :func:`read_image` reads (bytes): far above any image
+#: under :data:`MAX_PIXELS`, far below what a sparse or padded file can claim.
+MAX_FILE_BYTES = 512 * 2**20
+
+
 def _image_size(path, data):
     """Width and height from the file header, without decoding the pixels."""
     import io as _io
@@ -193,12 +198,26 @@ def read_image(path, *, mode="rgb", max_pixels=None):
         raise InputError(
             f"'{path}' is not a supported image file; use one of {', '.join(IMAGE_EXTENSIONS)}"
         )
+    nbytes = path.stat().st_size
+    if nbytes > MAX_FILE_BYTES:
+        raise InputError(
+            f"image file '{path}' is {nbytes / 2**20:.0f} MiB, over the limit of "
+            f"{MAX_FILE_BYTES / 2**20:.0f} MiB for one image: resize or recompress it"
+        )
     data = path.read_bytes()
     if not data:
         raise InputError(f"image file '{path}' is empty (0 bytes): re-export or re-copy it")
     limit = _validate.MAX_PIXELS if max_pixels is None else max_pixels
     size = _image_size(path, data)
-    if size is not None and size[0] * size[1] > limit:
+    if size is None:
+        # What cannot be sized from its header is not decoded: a decoder would
+        # allocate whatever the file claims before any limit could apply.
+        raise InputError(
+            f"image file '{path}' could not be decoded: its header is not that of a "
+            f"{path.suffix.lstrip('.').upper()} file (truncated, corrupt or another format); "
+            "re-export it"
+        )
+    if size[0] * size[1] > limit:
         raise InputError(
             f"image file '{path}' has {size[0] * size[1] / 1e6:.1f} megapixels, over the limit "
             f"of {limit / 1e6:.1f}: resize it, or raise max_pixels"

@@ -467,3 +467,30 @@ def test_contact_sheet():
         [np.zeros((10, 20)), np.ones((30, 30, 3))], columns=2, labels=["a", "b"]
     )
     assert sheet.dtype == np.uint8 and sheet.ndim == 3
+
+
+def test_an_image_that_cannot_be_sized_from_its_header_is_not_decoded(tmp_path):
+    # A Radiance HDR named .png: OpenCV would decode it (whatever size it
+    # claims) before the pixel limit applied; Pillow cannot size it.
+    ok, hdr = cv2.imencode(".hdr", np.ones((8, 8, 3), np.float32))
+    assert ok
+    path = tmp_path / "photo.png"
+    path.write_bytes(hdr.tobytes())
+    with pytest.raises(InputError, match="header is not that of a PNG"):
+        io.read_image(path)
+
+
+def test_an_oversized_image_file_is_refused_before_it_is_read(tmp_path, monkeypatch):
+    path = tmp_path / "big.png"
+    io.save_image(path, np.random.default_rng(0).random((64, 64)).astype(np.float32))
+    monkeypatch.setattr(io, "MAX_FILE_BYTES", path.stat().st_size - 1)
+    with pytest.raises(InputError, match="MiB"):
+        io.read_image(path)
+    # A sparse file claiming gigabytes is refused by its size, not read.
+    sparse = tmp_path / "sparse.png"
+    with open(sparse, "wb") as f:
+        f.write(path.read_bytes()[:64])
+        f.truncate(3 * 2**30)
+    monkeypatch.undo()
+    with pytest.raises(InputError, match="MiB"):
+        io.read_image(sparse)
