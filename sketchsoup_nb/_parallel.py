@@ -16,6 +16,7 @@ module only picks one, counts its workers and reports progress through
 """
 
 import math
+import re
 
 from joblib import Parallel, delayed, effective_n_jobs
 
@@ -40,6 +41,42 @@ def batch_size(total, workers, *, per_worker=8, low=16, high=2000):
     return int(min(high, max(low, math.ceil(total / (per_worker * max(1, workers))))))
 
 
+#: Seconds to wait for a Dask scheduler to answer before giving up.
+CONNECT_TIMEOUT = 10.0
+
+#: A scheduler address: a protocol, then host:port (``tcp://10.0.0.5:8786``,
+#: ``tls://[::1]:8786``), or ``inproc://...`` for an in-process cluster.
+_ADDRESS = re.compile(
+    r"^(?:(?:tcp|tls|ucx|ws|wss)://(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9.-]+):[0-9]{1,5}"
+    r"|inproc://\S+)/?$"
+)
+
+
+def _check_address(text):
+    """A scheduler address, refused at once when it cannot be one.
+
+    Examples
+    --------
+    >>> _check_address("tcp://127.0.0.1:8786")
+    'tcp://127.0.0.1:8786'
+    >>> _check_address("garbage")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    sketchsoup_nb.errors.InputError: scheduler 'garbage' is not a Dask scheduler address; ...
+    """
+    address = text.strip()
+    if not _ADDRESS.match(address) or (
+        "://" in address
+        and address.split("://")[0] != "inproc"
+        and not 0 < int(address.rstrip("/").rsplit(":", 1)[1]) < 65536
+    ):
+        raise InputError(
+            f"scheduler {text!r} is not a Dask scheduler address; give tcp://host:port "
+            "(e.g. tcp://10.0.0.5:8786)"
+        )
+    return address
+
+
 def _client(scheduler):
     try:
         from dask.distributed import Client
@@ -50,7 +87,14 @@ def _client(scheduler):
     if isinstance(scheduler, Client):
         return scheduler, False
     if isinstance(scheduler, str):
-        return Client(scheduler, set_as_default=False), True
+        address = _check_address(scheduler)
+        try:
+            return Client(address, set_as_default=False, timeout=CONNECT_TIMEOUT), True
+        except (OSError, TimeoutError) as exc:
+            raise InputError(
+                f"no Dask scheduler answered at {address!r} within {CONNECT_TIMEOUT:g} s "
+                f"({type(exc).__name__}): is it running, and is the address right?"
+            ) from None
     raise InputError(
         f"scheduler must be a 'tcp://host:port' address or a dask.distributed.Client, "
         f"got {type(scheduler).__name__}"

@@ -74,3 +74,18 @@ def test_dask_client_and_address_count_the_cluster_workers():
             own = runner.client
         assert own.status == "closed"
         _check(run_batches(operator.mul, TASKS, scheduler=cluster.scheduler_address))
+
+
+@pytest.mark.parametrize("address", ["garbage", "tcp://", "tcp://host", "tcp://h:99999", "h:8786"])
+def test_a_scheduler_address_that_cannot_be_one_is_refused_at_once(address):
+    with pytest.raises(InputError, match="not a Dask scheduler address"):
+        Runner(scheduler=address)
+
+
+def test_a_scheduler_that_does_not_answer_is_an_input_error(monkeypatch):
+    pytest.importorskip("dask.distributed")
+    import sketchsoup_nb._parallel as parallel
+
+    monkeypatch.setattr(parallel, "CONNECT_TIMEOUT", 1.0)
+    with pytest.raises(InputError, match="no Dask scheduler answered"):
+        Runner(scheduler="tcp://127.0.0.1:9")
