@@ -174,8 +174,29 @@ def check_weights(weights, name, n, *, tol=1e-6):
     """Return ``weights`` as float64 (n,) non-negative summing to 1.
 
     Weights that sum to 1 within ``tol`` are renormalised; otherwise an error.
+    Text, complex numbers and other non-real values are refused, never cast.
+
+    Examples
+    --------
+    >>> check_weights([0.25, 0.75], "weights", 2)
+    array([0.25, 0.75])
+    >>> check_weights([0.5, 0.5j], "weights", 2)
+    Traceback (most recent call last):
+    ...
+    sketchsoup_nb.errors.InputError: weights must be real numbers, got complex values
     """
-    w = np.asarray(weights, dtype=np.float64)
+    try:
+        raw = np.asarray(weights)
+    except (ValueError, TypeError):
+        raise InputError(
+            f"{name} must be {n} numbers, one per sketch; got {weights!r:.80}"
+        ) from None
+    if raw.dtype.kind not in "biuf":
+        kind = {"c": "complex values", "U": "text", "S": "bytes", "O": "objects"}.get(
+            raw.dtype.kind, f"values of type {raw.dtype}"
+        )
+        raise InputError(f"{name} must be real numbers, got {kind}")
+    w = raw.astype(np.float64)
     if w.shape != (n,):
         raise InputError(f"{name} must have {n} entries, one per sketch; got shape {w.shape}")
     check_finite(w, name)

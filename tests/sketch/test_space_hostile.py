@@ -65,3 +65,14 @@ def test_mutated_bytes_give_only_format_errors(saved, tmp_path, flips):
         ss.SketchSpace.load(path)
     except FormatError:
         pass
+
+
+def test_weights_that_are_not_real_numbers_are_refused_never_cast(saved, tmp_path):
+    from sketchsoup_nb.errors import InputError
+
+    path = tmp_path / "s.npz"
+    path.write_bytes(saved)
+    space = ss.SketchSpace.load(path)
+    for weights in ([0.5, "a", 0.5], [0.5, 0.5j, 0.5], [[1.0], [0.0, 0.0], 0.0], [None, 1, 0]):
+        with pytest.raises(InputError, match="weights"):
+            space.render(weights)
