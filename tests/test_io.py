@@ -494,3 +494,18 @@ def test_an_oversized_image_file_is_refused_before_it_is_read(tmp_path, monkeypa
     monkeypatch.undo()
     with pytest.raises(InputError, match="MiB"):
         io.read_image(sparse)
+
+
+def test_pipes_and_link_loops_are_named_for_what_they_are(tmp_path):
+    import os
+
+    fifo = tmp_path / "camera.png"
+    os.mkfifo(fifo)
+    with pytest.raises(InputError, match="not a regular file"):
+        io.read_image(fifo)
+    loop = tmp_path / "loop.png"
+    loop.symlink_to(loop)
+    with pytest.raises(InputError, match="leads nowhere"):
+        io.read_image(loop)
+    with pytest.raises(InputError, match="is a folder"):
+        io.read_image(tmp_path)
