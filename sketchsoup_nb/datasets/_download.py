@@ -546,6 +546,24 @@ class _Writer:
                 out.write(chunk)
 
 
+def _write_members(archive, root, max_bytes, members, open_member):
+    """Write checked members: the declared sizes against the budget first, then each one.
+
+    ``members`` holds ``(name, is_folder, declared size, handle)``;
+    ``open_member(handle)`` gives a file to read a member's bytes from.
+    """
+    declared = sum(size for _, is_dir, size, _ in members if not is_dir)
+    if declared > max_bytes:
+        raise _too_big(archive, declared, max_bytes)
+    writer = _Writer(archive, root, max_bytes)
+    for name, is_dir, _, handle in members:
+        if is_dir:
+            writer.folder(name)
+        else:
+            with open_member(handle) as source:
+                writer.file(name, source)
+
+
 def _extract_zip(archive, root, max_bytes):
     with zipfile.ZipFile(archive) as zf:
         infos = zf.infolist()
@@ -559,16 +577,13 @@ def _extract_zip(archive, root, max_bytes):
                     "it is a link, which could point outside; "
                     "links are refused (the datasets hold none)",
                 )
-        declared = sum(i.file_size for i in infos)
-        if declared > max_bytes:
-            raise _too_big(archive, declared, max_bytes)
-        writer = _Writer(archive, root, max_bytes)
-        for info in infos:
-            if info.is_dir():
-                writer.folder(info.filename)
-            else:
-                with zf.open(info) as source:
-                    writer.file(info.filename, source)
+        _write_members(
+            archive,
+            root,
+            max_bytes,
+            [(i.filename, i.is_dir(), i.file_size, i) for i in infos],
+            zf.open,
+        )
 
 
 def _extract_tar(archive, root, max_bytes):
@@ -587,15 +602,13 @@ def _extract_tar(archive, root, max_bytes):
                 )
             if not (m.isfile() or m.isdir()):
                 raise _refuse(archive, m.name, "it is a device, a pipe or another special file")
-        declared = sum(m.size for m in members if m.isfile())
-        if declared > max_bytes:
-            raise _too_big(archive, declared, max_bytes)
-        writer = _Writer(archive, root, max_bytes)
-        for m in members:
-            if m.isdir():
-                writer.folder(m.name)
-            else:
-                writer.file(m.name, tf.extractfile(m))
+        _write_members(
+            archive,
+            root,
+            max_bytes,
+            [(m.name, m.isdir(), m.size, m) for m in members],
+            tf.extractfile,
+        )
 
 
 def _is_tar(path):
