@@ -18,6 +18,7 @@ positions, never hashes: file positions while the folder is read
 
 import hashlib
 import json
+import os
 import sqlite3
 import zlib
 from dataclasses import dataclass, field
@@ -25,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FormatError, SketchSoupError
+from ..errors import FormatError, InputError, SketchSoupError
 from ..shape import Descriptor, tangent_angles
 from ._graph import PREFILTER
 
@@ -111,6 +112,34 @@ def _decode(kind, counts, reflected, contour, mean_distance, bins):
         counts=counts,
         reflected_counts=reflected,
     )
+
+
+#: Seconds to wait for another process's lock on the cache.
+LOCK_WAIT = 30.0
+
+
+def _journal(db):
+    """Write-ahead logging, once the file is known to be ours; a read-only cache keeps its mode."""
+    try:
+        db.execute("PRAGMA journal_mode=WAL")
+        # NORMAL is durable in WAL mode against a killed process; only a
+        # power cut can lose the last transactions, never corrupt the file.
+        db.execute("PRAGMA synchronous=NORMAL")
+    except sqlite3.OperationalError:
+        pass
+
+
+def _open_error(path, exc):
+    """The true reason an SQLite file could not be opened or read."""
+    text = str(exc).lower()
+    if "locked" in text or "busy" in text:
+        return SketchSoupError(
+            f"cache '{path}' is locked by another process (waited {LOCK_WAIT:g} s); wait for "
+            "it to finish and run again"
+        )
+    if "unable to open" in text:
+        return InputError(f"cache '{path}' cannot be opened ({exc}): check its permissions")
+    return FormatError(f"cache '{path}' could not be read ({exc}); pass another cache= file")
 
 
 @dataclass(frozen=True, eq=False)
@@ -213,21 +242,40 @@ class Store:
         #: orientation of the stored matches and the order of stored neighbours.
         self.order = np.empty(0, np.int64)
 
+    def _check_path(self):
+        """Refuse, with its true reason, a cache path that cannot be a cache file."""
+        p = self.path
+        if p.is_dir():
+            raise InputError(
+                f"cache '{p}' is a folder; give a file name, e.g. '{p / 'cache.sqlite'}'"
+            )
+        folder = p.parent
+        if not folder.is_dir():
+            raise InputError(f"cache '{p}': its folder '{folder}' does not exist; create it first")
+        if not p.exists() and not os.access(folder, os.W_OK):
+            raise InputError(
+                f"cache '{p}' cannot be created: the folder '{folder}' is read-only; pass a "
+                "cache= file in a folder you can write"
+            )
+
     def _open(self, path):
+        if self.path is not None:
+            self._check_path()
         fresh = self.path is None or not self.path.exists() or self.path.stat().st_size == 0
         try:
-            db = sqlite3.connect(":memory:" if path is None else self.path, timeout=30)
-            db.execute("PRAGMA journal_mode=WAL")
-            # NORMAL is durable in WAL mode against a killed process; only a
-            # power cut can lose the last transactions, never corrupt the file.
-            db.execute("PRAGMA synchronous=NORMAL")
+            db = sqlite3.connect(":memory:" if path is None else self.path, timeout=LOCK_WAIT)
+            # Read what the file is before changing anything in it: a foreign
+            # SQLite file must come out of here as it went in.
             tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master")}
+        except sqlite3.OperationalError as exc:
+            raise _open_error(self.path, exc) from None
         except sqlite3.DatabaseError as exc:
             raise FormatError(
                 f"cache '{self.path}' is not a sketchsoup_nb collection cache ({exc}); "
-                "delete it or pass another cache= file"
+                "pass another cache= file (or delete it if it is an old cache of ours)"
             ) from None
         if fresh or not tables:
+            _journal(db)
             with db:
                 db.executescript(_SCHEMA + _GRAPHS)
                 db.executemany(
@@ -254,6 +302,7 @@ class Store:
         missing = {"shapes", "matches", "energies"} - tables
         if missing:
             raise FormatError(f"cache '{self.path}' lacks tables {sorted(missing)}: it is damaged")
+        _journal(db)
         if "graphs" not in tables:
             try:
                 with db:
@@ -273,11 +322,24 @@ class Store:
             with self.db:
                 self.db.executemany(sql, rows)
         except sqlite3.OperationalError as exc:
-            # A full disk or a read-only file: the transaction is rolled back,
-            # everything committed before it stays.
+            # A full disk, a read-only file or a lock: the transaction is rolled
+            # back, everything committed before it stays.
+            text = str(exc).lower()
+            if "readonly" in text or "read-only" in text:
+                advice = (
+                    "the cache is read-only: it still answers what it holds, but new work "
+                    "needs a writable cache (make it writable, or copy it and pass the copy)"
+                )
+            elif "locked" in text or "busy" in text:
+                advice = (
+                    f"another process has held the cache for over {LOCK_WAIT:g} s; "
+                    "wait for it to finish and run again"
+                )
+            else:
+                advice = "free some space and run again to continue"
             raise SketchSoupError(
-                f"could not write to cache '{self.path}': {exc}; what was written before is kept, "
-                "free some space and run again to continue"
+                f"could not write to cache '{self.path}': {exc}; what was written before is "
+                f"kept; {advice}"
             ) from None
 
     def _read(self, sql, args=()):

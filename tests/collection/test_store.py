@@ -97,3 +97,35 @@ def test_a_store_for_other_settings_finds_nothing(built):
         assert len(store.open_images(files)) == 10
     finally:
         store.close()
+
+
+def _settings():
+    return collection_settings(M=40)
+
+
+def test_a_cache_path_that_cannot_be_a_cache_says_why(tmp_path):
+    from sketchsoup_nb.errors import InputError
+
+    with pytest.raises(InputError, match="is a folder"):
+        Store(tmp_path, _settings())
+    with pytest.raises(InputError, match="does not exist"):
+        Store(tmp_path / "missing" / "c.sqlite", _settings())
+
+
+def test_a_foreign_sqlite_file_is_refused_and_left_as_it_was(tmp_path):
+    from sketchsoup_nb.errors import FormatError
+
+    path = tmp_path / "theirs.sqlite"
+    db = sqlite3.connect(path)
+    db.execute("CREATE TABLE notes (text TEXT)")
+    db.execute("INSERT INTO notes VALUES ('keep me')")
+    db.commit()
+    db.close()
+    before = path.read_bytes()
+    with pytest.raises(FormatError, match="another program"):
+        Store(path, _settings())
+    assert path.read_bytes() == before
+    db = sqlite3.connect(path)
+    assert db.execute("PRAGMA journal_mode").fetchone()[0] == "delete"
+    db.close()
+    assert not (tmp_path / "theirs.sqlite-wal").exists()
