@@ -40,24 +40,51 @@ def describe(name):
 
 
 def check_path(path, name="path", *, kind="any"):
-    """Return ``path`` as a :class:`Path` after checking that it exists.
+    """Return ``path`` as a :class:`Path` after checking that it exists and is what is wanted.
 
     Parameters
     ----------
     path : str or os.PathLike
         The path to check.
     name : str
-        The argument name used in messages.
+        How the path is named in messages (``"image file"``).
     kind : {"any", "file", "dir"}
-        What the path must be.
+        What the path must be; ``"file"`` is a regular file, not a pipe, a
+        device or a socket.
+
+    Raises
+    ------
+    InputError
+        With the true reason: a link that leads nowhere (broken, or a loop),
+        a path that does not exist, a folder where a file is wanted, a pipe
+        or device, a file where a folder is wanted.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> loop = os.path.join(tempfile.mkdtemp(), "loop.png")
+    >>> os.symlink(loop, loop)
+    >>> check_path(loop, "image file", kind="file")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    sketchsoup_nb.errors.InputError: image file '...loop.png' is a link that leads nowhere ...
     """
     if not isinstance(path, str | os.PathLike):
         raise InputError(f"{name} must be a file or folder path, got {type(path).__name__}")
     p = Path(path)
+    if p.is_symlink() and not p.exists():
+        raise InputError(
+            f"{name} '{p}' is a link that leads nowhere (its target is missing, or the link "
+            "points back to itself): fix or remove the link"
+        )
     if not p.exists():
-        raise InputError(f"{name} '{p}' does not exist: check the spelling or the current folder")
+        raise InputError(f"{name} '{p}' does not exist: check the spelling or the path")
+    if kind == "file" and p.is_dir():
+        raise InputError(f"{name} '{p}' is a folder, not a file")
     if kind == "file" and not p.is_file():
-        raise InputError(f"{name} '{p}' is not a file")
+        raise InputError(
+            f"{name} '{p}' is not a regular file (a pipe, a device or a socket): copy it to a file"
+        )
     if kind == "dir" and not p.is_dir():
         raise InputError(f"{name} '{p}' is not a folder")
     return p

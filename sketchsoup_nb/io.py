@@ -131,36 +131,6 @@ def list_images(folder, *, name="folder"):
     return files
 
 
-def _check_regular_file(path, what):
-    """Refuse, with the true reason, a path that is not a regular file one can read.
-
-    Examples
-    --------
-    >>> import os, tempfile
-    >>> folder = tempfile.mkdtemp()
-    >>> loop = os.path.join(folder, "loop.png")
-    >>> os.symlink(loop, loop)
-    >>> _check_regular_file(Path(loop), "image file")  # doctest: +ELLIPSIS
-    Traceback (most recent call last):
-    ...
-    sketchsoup_nb.errors.InputError: image file '...loop.png' is a link that leads nowhere ...
-    """
-    if path.is_symlink() and not path.exists():
-        raise InputError(
-            f"{what} '{path}' is a link that leads nowhere (its target is missing, or the link "
-            "points back to itself): fix or remove the link"
-        )
-    if not path.exists():
-        raise InputError(f"{what} '{path}' does not exist: check the spelling or the path")
-    if path.is_dir():
-        raise InputError(f"'{path}' is a folder, not an image file")
-    if not path.is_file():
-        raise InputError(
-            f"{what} '{path}' is not a regular file (a pipe, a device or a socket): "
-            "copy the image to a file"
-        )
-
-
 #: Largest image file :func:`read_image` reads (bytes): far above any image
 #: under :data:`MAX_PIXELS`, far below what a sparse or padded file can claim.
 MAX_FILE_BYTES = 512 * 2**20
@@ -219,8 +189,7 @@ def read_image(path, *, mode="rgb", max_pixels=None):
     (16, 16)
     """
     check_choice(mode, "mode", ("grey", "rgb", "rgba"))
-    path = Path(path)
-    _check_regular_file(path, "image file")
+    path = _validate.check_path(path, "image file", kind="file")
     if path.suffix.lower() not in IMAGE_EXTENSIONS:
         raise InputError(
             f"'{path}' is not a supported image file; use one of {', '.join(IMAGE_EXTENSIONS)}"
