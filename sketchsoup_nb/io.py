@@ -18,6 +18,7 @@ import contextlib
 import json
 import os
 import sys
+import tempfile
 import types
 import warnings
 from dataclasses import dataclass
@@ -44,6 +45,7 @@ __all__ = [
     "save_animation",
     "load_correspondences",
     "save_correspondences",
+    "atomic_path",
     "contact_sheet",
     "fit_to_canvas",
 ]
@@ -508,6 +510,51 @@ def _to_uint8(image, name):
     return to_uint8(image)
 
 
+#: The process's file-creation mask, read once (os.umask can only be read by setting it).
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """A temporary name beside ``path`` that becomes ``path`` only when the block succeeds.
+
+    The block writes the temporary file (its name ends with ``path``'s own
+    suffix, so writers that go by the extension still do); on success it
+    replaces ``path`` in one rename, on any failure (an exception, a full
+    disk, Ctrl-C, a failed rename) it is removed. So ``path`` is either its
+    old self or complete, never half-written, and no ``.part`` file is left.
+    Concurrent writers each get their own temporary name.
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> from pathlib import Path
+    >>> from sketchsoup_nb.io import atomic_path
+    >>> out = Path(tempfile.mkdtemp(), "ids.txt")
+    >>> with atomic_path(out) as tmp:
+    ...     _ = tmp.write_text("a b c")
+    >>> out.read_text(), os.listdir(out.parent)
+    ('a b c', ['ids.txt'])
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(
+        prefix=f".{path.stem}.", suffix=".part" + path.suffix, dir=path.parent
+    )
+    tmp = Path(name)
+    try:
+        # mkstemp makes the file private; give it the mode any new file gets.
+        os.fchmod(fd, 0o666 & ~_UMASK)
+        os.close(fd)
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+
+
 def _check_out_path(path, name, extensions):
     path = Path(path)
     if path.suffix.lower() not in extensions:
@@ -535,9 +582,8 @@ def save_image(path, image):
     ok, buf = cv2.imencode(path.suffix.lower(), np.ascontiguousarray(img))
     if not ok:
         raise InputError(f"could not encode an image for '{path}'")
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_bytes(buf.tobytes())
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(buf.tobytes())
 
 
 ANIMATION_EXTENSIONS = (".gif", ".mp4")
@@ -586,58 +632,59 @@ def save_animation(frames, path, fps=12, *, loop=True, progress=None):
     3 3
     3
     """
-    import imageio.v2 as imageio
-
     path = _check_out_path(path, "animation path", ANIMATION_EXTENSIONS)
     fps = check_number(fps, "fps", low=MIN_FPS, high=MAX_FPS)
     total = len(frames) if hasattr(frames, "__len__") else None
-    tmp = path.with_name(path.stem + ".part" + path.suffix)
-    if path.suffix.lower() == ".gif":
-        # Pillow takes the frame duration in milliseconds; loop=0 is "forever".
-        writer = imageio.get_writer(tmp, mode="I", duration=1000.0 / fps, loop=0 if loop else 1)
-    else:
-        writer = imageio.get_writer(
-            tmp,
-            fps=fps,
-            codec="libx264",
-            pixelformat="yuv420p",
-            quality=MP4_QUALITY,
-            macro_block_size=1,
-            ffmpeg_log_level="error",
-        )
-    count, shape = 0, None
     bar = Progress(progress, total, f"writing {path.name}")
-    try:
-        for i, frame in enumerate(frames):
-            f = _to_uint8(frame, f"frames[{i}]")
-            if f.ndim == 2:
-                f = np.repeat(f[:, :, None], 3, axis=2)
-            if f.ndim != 3 or f.shape[2] != 3:
-                raise InputError(f"frames[{i}] must be (H, W) or (H, W, 3), got {f.shape}")
-            if shape is None:
-                shape = f.shape
-            elif f.shape != shape:
-                raise InputError(
-                    f"frames[{i}] is {f.shape[1]}x{f.shape[0]} but frames[0] is "
-                    f"{shape[1]}x{shape[0]}: all frames of an animation must have one size"
-                )
-            if path.suffix.lower() == ".mp4" and (f.shape[0] % 2 or f.shape[1] % 2):
-                # yuv420p needs even sides: repeat the last row/column.
-                f = np.pad(f, ((0, f.shape[0] % 2), (0, f.shape[1] % 2), (0, 0)), mode="edge")
-            writer.append_data(f)
-            count += 1
-            bar.step()
-    except BaseException:
-        writer.close()
-        tmp.unlink(missing_ok=True)
-        raise
-    finally:
-        bar.close()
-    writer.close()
-    if count == 0:
-        tmp.unlink(missing_ok=True)
-        raise InputError(f"no frames to write to '{path}'")
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp, contextlib.closing(_animation_writer(tmp, fps, loop)) as w:
+        try:
+            count = _append_frames(w, frames, path.suffix.lower() == ".mp4", bar)
+        finally:
+            bar.close()
+        if count == 0:
+            raise InputError(f"no frames to write to '{path}'")
+    return count
+
+
+def _animation_writer(tmp, fps, loop):
+    import imageio.v2 as imageio
+
+    if tmp.suffix.lower() == ".gif":
+        # Pillow takes the frame duration in milliseconds; loop=0 is "forever".
+        return imageio.get_writer(tmp, mode="I", duration=1000.0 / fps, loop=0 if loop else 1)
+    return imageio.get_writer(
+        tmp,
+        fps=fps,
+        codec="libx264",
+        pixelformat="yuv420p",
+        quality=MP4_QUALITY,
+        macro_block_size=1,
+        ffmpeg_log_level="error",
+    )
+
+
+def _append_frames(writer, frames, even, bar):
+    """Check and append every frame (of one size; even sides for yuv420p); return the count."""
+    count, shape = 0, None
+    for i, frame in enumerate(frames):
+        f = _to_uint8(frame, f"frames[{i}]")
+        if f.ndim == 2:
+            f = np.repeat(f[:, :, None], 3, axis=2)
+        if f.ndim != 3 or f.shape[2] != 3:
+            raise InputError(f"frames[{i}] must be (H, W) or (H, W, 3), got {f.shape}")
+        if shape is None:
+            shape = f.shape
+        elif f.shape != shape:
+            raise InputError(
+                f"frames[{i}] is {f.shape[1]}x{f.shape[0]} but frames[0] is "
+                f"{shape[1]}x{shape[0]}: all frames of an animation must have one size"
+            )
+        if even and (f.shape[0] % 2 or f.shape[1] % 2):
+            # yuv420p needs even sides: repeat the last row/column.
+            f = np.pad(f, ((0, f.shape[0] % 2), (0, f.shape[1] % 2), (0, 0)), mode="edge")
+        writer.append_data(f)
+        count += 1
+        bar.step()
     return count
 
 
@@ -661,10 +708,8 @@ def save_correspondences(path, correspondences, *, names=None):
     doc = {"format": CORRESPONDENCE_FORMAT, "version": CORRESPONDENCE_VERSION, "pairs": pairs}
     if names is not None:
         doc["names"] = list(names)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(json.dumps(doc, indent=1))
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(doc, indent=1))
 
 
 def load_correspondences(path):

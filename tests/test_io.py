@@ -1,4 +1,5 @@
 import json
+import os
 
 import cv2
 import numpy as np
@@ -509,3 +510,43 @@ def test_pipes_and_link_loops_are_named_for_what_they_are(tmp_path):
         io.read_image(loop)
     with pytest.raises(InputError, match="is a folder"):
         io.read_image(tmp_path)
+
+
+# -- outputs are written whole or not at all (issue 16, item 6) ---------------------------------
+
+
+def test_a_failed_write_keeps_the_old_file_and_leaves_no_part_file(tmp_path):
+    out = tmp_path / "sheet.png"
+    io.save_image(out, np.zeros((8, 8), np.float32))
+    before = out.read_bytes()
+    with pytest.raises(RuntimeError), io.atomic_path(out) as tmp:
+        tmp.write_bytes(b"half an image")
+        raise RuntimeError("the disk filled up")
+    assert out.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sheet.png"]
+
+
+def test_a_failed_rename_leaves_no_part_file(tmp_path):
+    # The destination is a folder: the final rename fails after the bytes are written.
+    (tmp_path / "frames.gif").mkdir()
+    frames = [np.full((8, 8), v, np.float32) for v in (0.0, 1.0)]
+    with pytest.raises(OSError):
+        io.save_animation(frames, tmp_path / "frames.gif", fps=4)
+    with pytest.raises(OSError):
+        io.save_correspondences(tmp_path / "frames.gif", {(0, 1): [(1, 1, 2, 2)]})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["frames.gif"]
+
+
+def test_a_bad_frame_leaves_no_animation_behind(tmp_path):
+    frames = [np.zeros((8, 8), np.float32), np.zeros((9, 8), np.float32)]
+    with pytest.raises(InputError, match="one size"):
+        io.save_animation(frames, tmp_path / "a.mp4", fps=4)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_written_files_get_the_usual_permissions(tmp_path):
+    out = tmp_path / "a.png"
+    io.save_image(out, np.zeros((8, 8), np.float32))
+    mask = os.umask(0)
+    os.umask(mask)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~mask

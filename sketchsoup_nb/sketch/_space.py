@@ -23,6 +23,7 @@ import numpy as np
 from .._images import to_uint8
 from .._validate import check_int, check_weights
 from ..errors import FormatError, InputError
+from ..io import atomic_path
 from ._blend import PNG_PARAMS, Renderer
 from ._embed import DesignSpace, design_distances
 from ._embed import line_direction as _line_direction
@@ -460,11 +461,8 @@ class SketchSpace:
         if self._design is not None:
             for key, value in self._design.to_dict().items():
                 arrays[f"design_{key}"] = np.asarray(value)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".part")
-        with open(tmp, "wb") as f:
+        with atomic_path(path) as tmp, open(tmp, "wb") as f:
             np.savez_compressed(f, **arrays)
-        tmp.replace(path)
 
     @classmethod
     def load(cls, path):
