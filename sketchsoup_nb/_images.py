@@ -8,9 +8,10 @@ picture and widget goes through these two functions, so a grey level never
 depends on which module produced it.
 """
 
+import cv2
 import numpy as np
 
-__all__ = ["UINT8_MAX", "levels_to_uint8", "to_uint8"]
+__all__ = ["UINT8_MAX", "drawable_text", "levels_to_uint8", "put_text", "to_uint8"]
 
 #: The 8-bit value of white paper (float intensity 1.0).
 UINT8_MAX = 255
@@ -48,3 +49,31 @@ def levels_to_uint8(values):
     [0, 0, 2, 127, 255]
     """
     return np.clip(np.rint(values), 0, UINT8_MAX).astype(np.uint8)
+
+
+def drawable_text(text):
+    """``text`` as OpenCV's Hershey fonts can draw it: ASCII, anything else as ``?``.
+
+    OpenCV draws only ASCII and crashes the process (a segmentation fault,
+    not an exception) on a string with lone surrogates, which is what Python
+    makes of a file name that is not UTF-8.
+    """
+    return str(text).encode("ascii", "replace").decode("ascii")
+
+
+def put_text(image, text, org, scale, colour, thickness=1):
+    """Draw one line of text (Hershey simplex, anti-aliased) on a uint8 picture, in place.
+
+    Every picture in the package labels itself through this, so no caption
+    (a file name, a user's label) can crash the drawing.
+    """
+    cv2.putText(
+        image,
+        drawable_text(text),
+        (int(org[0]), int(org[1])),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        scale,
+        colour,
+        thickness,
+        cv2.LINE_AA,
+    )

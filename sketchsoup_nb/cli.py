@@ -265,11 +265,14 @@ def _write_sequence(coll, ids, args, what):
     from . import io
 
     out = Path(args.ids)
-    out.parent.mkdir(parents=True, exist_ok=True)
     if out.suffix.lower() == ".json":
-        out.write_text(json.dumps({"ids": ids, "energy": coll.energy(ids)}, indent=1) + "\n")
+        # JSON escapes a name that is not UTF-8 (\udcff) and reads back as the same name.
+        text = json.dumps({"ids": ids, "energy": coll.energy(ids)}, indent=1) + "\n"
     else:
-        out.write_text("".join(f"{i}\n" for i in ids))
+        text = "".join(f"{i}\n" for i in ids)
+    with io.atomic_path(out) as tmp:
+        # One id per line, each as the bytes of its file name, UTF-8 or not.
+        tmp.write_text(text, encoding="utf-8", errors="surrogateescape")
     sheet = io.contact_sheet(
         coll.images(ids), columns=min(SHEET_MAX_COLUMNS, len(ids)), labels=ids
     )
@@ -688,6 +691,8 @@ DEMO_STAGES = [
 
 
 def _write_index(out, sections, notes=()):
+    from . import io
+
     parts = [
         "<!doctype html><html><head><meta charset='utf-8'><title>sketchsoup_nb demo</title>",
         "<style>body{font-family:sans-serif;max-width:1200px;margin:2em auto;color:#222}"
@@ -706,7 +711,8 @@ def _write_index(out, sections, notes=()):
             )
     parts.append("</body></html>")
     index = out / "index.html"
-    index.write_text("\n".join(parts))
+    with io.atomic_path(index) as tmp:
+        tmp.write_text("\n".join(parts), encoding="utf-8")
     return index
 
 
@@ -875,6 +881,10 @@ def build_parser():
 
 def main(argv=None):
     """Run the command line; return the exit status."""
+    for stream in (sys.stdout, sys.stderr):
+        # A file name that is not UTF-8 is shown escaped, never a crash after the work.
+        if hasattr(stream, "reconfigure"):
+            stream.reconfigure(errors="backslashreplace")
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:

@@ -19,6 +19,7 @@ import json
 import os
 import sys
 import tempfile
+import threading
 import types
 import warnings
 from dataclasses import dataclass
@@ -28,7 +29,7 @@ import cv2
 import numpy as np
 
 from . import _validate
-from ._images import UINT8_MAX, to_uint8
+from ._images import UINT8_MAX, put_text, to_uint8
 from ._progress import Progress
 from ._validate import check_array_image, check_choice, check_finite, check_int, check_number
 from .errors import FormatError, InputError
@@ -95,15 +96,46 @@ _MIN_SIDE = 8
 MAX_CANVAS_SIDE = 1 << 15
 
 
+#: One redirection of the process's stderr at a time (threads share file descriptors).
+_STDERR_LOCK = threading.Lock()
+
+
 @contextlib.contextmanager
-def _quiet_opencv():
-    # OpenCV logs decoder failures to stderr itself; we report them as errors.
+def _decoder_messages():
+    """Keep what the image decoders print while the block runs; yield the list it goes to.
+
+    OpenCV logs decoder failures through its logger (silenced here), but
+    libpng writes its errors ("libpng error: IDAT: CRC error") straight to
+    file descriptor 2, past Python. They are caught here and reported in the
+    error that names the file; anything else written meanwhile (another
+    thread's progress bar) is passed on to stderr afterwards.
+    """
+    messages = []
     level = cv2.utils.logging.getLogLevel()
-    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
-    try:
-        yield
-    finally:
-        cv2.utils.logging.setLogLevel(level)
+    with _STDERR_LOCK, tempfile.TemporaryFile() as sink:
+        for stream in (sys.stderr, sys.__stderr__):
+            with contextlib.suppress(AttributeError, ValueError, OSError):
+                stream.flush()
+        saved = os.dup(2)
+        os.dup2(sink.fileno(), 2)
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+        try:
+            yield messages
+        finally:
+            cv2.utils.logging.setLogLevel(level)
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            other = []
+            for line in sink.read().decode("utf-8", "replace").splitlines(keepends=True):
+                (messages if line.startswith(_DECODER_PREFIXES) else other).append(line)
+            messages[:] = [m.strip() for m in messages]
+            if other:
+                os.write(2, "".join(other).encode())
+
+
+#: How the lines the C decoders print begin.
+_DECODER_PREFIXES = ("libpng ", "libtiff", "TIFFRead", "Corrupt JPEG", "Premature end of JPEG")
 
 
 def list_images(folder, *, name="folder"):
@@ -220,12 +252,13 @@ def read_image(path, *, mode="rgb", max_pixels=None):
             f"image file '{path}' has {size[0] * size[1] / 1e6:.1f} megapixels, over the limit "
             f"of {limit / 1e6:.1f}: resize it, or raise max_pixels"
         )
-    with _quiet_opencv():
+    with _decoder_messages() as messages:
         raw = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if raw is None:
+        said = f" ({'; '.join(messages)})" if messages else ""
         raise InputError(
-            f"image file '{path}' could not be decoded: it is truncated, corrupt or not really "
-            f"a {path.suffix.lstrip('.').upper()} file; re-export it"
+            f"image file '{path}' could not be decoded{said}: it is truncated, corrupt or not "
+            f"really a {path.suffix.lstrip('.').upper()} file; re-export it"
         )
     if raw.ndim == 3 and raw.shape[2] == 3:
         raw = raw[:, :, ::-1]
@@ -820,17 +853,14 @@ def contact_sheet(images, *, columns=None, labels=None, cell=None, gap=4, backgr
         x = gap + c * (cell + gap) + (cell - f.shape[1]) // 2
         sheet[y : y + f.shape[0], x : x + f.shape[1]] = f
         if labels:
-            cv2.putText(
+            put_text(
                 sheet,
                 str(labels[k])[: max(4, cell // 8)],
                 (
                     gap + c * (cell + gap) + 2,
                     gap + r * (cell + label_h + gap) + cell + SHEET_LABEL_BASELINE,
                 ),
-                cv2.FONT_HERSHEY_SIMPLEX,
                 SHEET_FONT_SCALE,
                 SHEET_TEXT_COLOUR,
-                1,
-                cv2.LINE_AA,
             )
     return sheet

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from sketchsoup_nb import io
-from sketchsoup_nb._images import levels_to_uint8, to_uint8
+from sketchsoup_nb._images import drawable_text, levels_to_uint8, put_text, to_uint8
 from sketchsoup_nb.widgets import to_png
 
 
@@ -34,3 +34,11 @@ def test_writers_and_widgets_use_the_rule(tmp_path):
     assert np.array_equal(cv2.imread(str(tmp_path / "a.png"), cv2.IMREAD_GRAYSCALE), expected)
     png = np.frombuffer(to_png(img), np.uint8)
     assert np.array_equal(cv2.imdecode(png, cv2.IMREAD_GRAYSCALE), expected)
+
+
+def test_any_caption_can_be_drawn():
+    # A lone surrogate (a file name that is not UTF-8) segfaulted cv2.putText.
+    img = np.full((20, 120, 3), 255, np.uint8)
+    put_text(img, "fish_\udcff\udcfe é", (2, 15), 0.4, (0, 0, 0))
+    assert (img < 128).any()
+    assert drawable_text("fish_\udcff é") == "fish_? ?"

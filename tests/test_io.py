@@ -1,5 +1,6 @@
 import json
 import os
+import sys
 
 import cv2
 import numpy as np
@@ -154,6 +155,24 @@ def test_truncated_file(tmp_path, ext):
     with pytest.raises(InputError) as e:
         io.read_image(p)
     _assert_names(e, f"cut{ext}")
+
+
+@pytest.mark.parametrize("ext", [".png", ".jpg", ".bmp", ".tif", ".webp"])
+def test_a_corrupt_file_prints_nothing_and_says_why(tmp_path, ext, capfd):
+    # libpng wrote "libpng error: IDAT: CRC error" to stderr itself (issue 16, item 6).
+    img = (np.random.default_rng(0).random((64, 64, 3)) * 255).astype(np.uint8)
+    data = bytearray(cv2.imencode(ext, img)[1].tobytes())
+    data[len(data) // 3] ^= 0xFF
+    data[len(data) // 2] ^= 0xFF
+    (tmp_path / f"flip{ext}").write_bytes(bytes(data))
+    try:
+        io.read_image(tmp_path / f"flip{ext}")
+    except InputError as e:
+        assert f"flip{ext}" in str(e)
+        if ext == ".png":
+            assert "libpng error" in str(e)
+    print("after", file=sys.stderr)
+    assert capfd.readouterr().err == "after\n"
 
 
 def test_zero_byte_file(tmp_path):

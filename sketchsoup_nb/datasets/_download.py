@@ -50,8 +50,10 @@ from pathlib import Path, PurePosixPath
 import cv2
 import numpy as np
 
+from .._images import to_uint8
 from .._validate import check_int, check_number
 from ..errors import FormatError, InputError, SketchSoupError
+from ..io import read_image
 
 __all__ = [
     "DatasetSpec",
@@ -1047,8 +1049,8 @@ def fetch_dataset(spec, out, *, cache=None, progress=None, url=None, sha256=None
 # image helpers shared by the converters
 
 
-def _read(path, pil_mode, cv2_flag):
-    """One image file as 8-bit grey or BGR: GIF through Pillow, the rest through cv2."""
+def _read(path, pil_mode):
+    """One image file as 8-bit grey or BGR: GIF through Pillow, the rest through io.read_image."""
     path = Path(path)
     if path.suffix.lower() == ".gif":
         # OpenCV has no GIF decoder; Pillow maps palette indices to colours.
@@ -1061,10 +1063,12 @@ def _read(path, pil_mode, cv2_flag):
         except (OSError, UnidentifiedImageError, ValueError) as err:
             raise FormatError(f"cannot read the GIF '{path}': {err}") from err
         return np.ascontiguousarray(image[..., ::-1] if image.ndim == 3 else image)
-    image = cv2.imread(str(path), cv2_flag)
-    if image is None:
-        raise FormatError(f"cannot read the image '{path}': not an image, or damaged")
-    return image
+    # The package's reader: sized before decoding, decoder messages in the error.
+    try:
+        image = to_uint8(read_image(path, mode="grey" if pil_mode == "L" else "rgb"))
+    except InputError as err:
+        raise FormatError(str(err)) from None
+    return np.ascontiguousarray(image[..., ::-1] if image.ndim == 3 else image)
 
 
 def read_gray(path):
@@ -1075,7 +1079,7 @@ def read_gray(path):
     FormatError
         The file cannot be decoded.
     """
-    return _read(path, "L", cv2.IMREAD_GRAYSCALE)
+    return _read(path, "L")
 
 
 def read_color(path):
@@ -1086,7 +1090,7 @@ def read_color(path):
     FormatError
         The file cannot be decoded.
     """
-    return _read(path, "RGB", cv2.IMREAD_COLOR)
+    return _read(path, "RGB")
 
 
 def white_on_black(gray, *, name="image"):

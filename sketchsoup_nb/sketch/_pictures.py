@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 
 from .._fields import forward_warp
-from .._images import UINT8_MAX, levels_to_uint8, to_uint8
+from .._images import UINT8_MAX, levels_to_uint8, put_text, to_uint8
 from ..errors import RegistrationError
 from ._embed import line_direction as _line_direction
 from ._preprocess import preprocess
@@ -127,16 +127,7 @@ def embedding_picture(space, *, size=720, thumb=None, marker=None):
         region = canvas[y0 : y0 + thumb, x0 : x0 + thumb]
         np.minimum(region, t, out=region)
         cv2.rectangle(canvas, (x0, y0), (x0 + thumb - 1, y0 + thumb - 1), (200, 200, 200), 1)
-        cv2.putText(
-            canvas,
-            str(i),
-            (x0 + 3, y0 + 14),
-            cv2.FONT_HERSHEY_SIMPLEX,
-            0.45,
-            (200, 60, 40),
-            1,
-            cv2.LINE_AA,
-        )
+        put_text(canvas, str(i), (x0 + 3, y0 + 14), 0.45, (200, 60, 40))
     if marker is not None:
         m = np.asarray(marker, np.float64) * scale + offset
         cv2.circle(canvas, (int(m[0]), int(m[1])), 7, (220, 40, 40), 2, cv2.LINE_AA)
@@ -154,16 +145,7 @@ def k_strip(space, weights, ks=(0.0, 2.0, 5.0)):
     img = cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
     w = frames[0].shape[1] + 6
     for n, k in enumerate(ks):
-        cv2.putText(
-            img,
-            f"k = {k:g}",
-            (n * w + 6, 18),
-            cv2.FONT_HERSHEY_SIMPLEX,
-            0.5,
-            (200, 60, 40),
-            1,
-            cv2.LINE_AA,
-        )
+        put_text(img, f"k = {k:g}", (n * w + 6, 18), 0.5, (200, 60, 40))
     return img
 
 
@@ -261,7 +243,7 @@ def _label(cell, text):
     k = _text_scale(cell)
     height = int(SHEET_LABEL_PX * k)
     cv2.rectangle(cell, (0, 0), (cell.shape[1] - 1, height), (255, 255, 255), -1)
-    cv2.putText(cell, text, (3, height - int(4 * k)), 0, 0.4 * k, SHEET_LABEL, 1, cv2.LINE_AA)
+    put_text(cell, text, (3, height - int(4 * k)), 0.4 * k, SHEET_LABEL)
     return cell
 
 
@@ -273,10 +255,10 @@ def _reason(cell, text):
     line, y = "", int(2 * SHEET_LABEL_PX * k)
     for word in text.split():
         if line and len(line) + len(word) > width:
-            cv2.putText(cell, line, (3, y), 0, 0.35 * k, SHEET_LINE, 1, cv2.LINE_AA)
+            put_text(cell, line, (3, y), 0.35 * k, SHEET_LINE)
             line, y = "", y + step
         line = f"{line} {word}".strip()
-    cv2.putText(cell, line, (3, y), 0, 0.35 * k, SHEET_LINE, 1, cv2.LINE_AA)
+    put_text(cell, line, (3, y), 0.35 * k, SHEET_LINE)
     return cell
 
 

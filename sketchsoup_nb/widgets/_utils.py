@@ -25,7 +25,7 @@ import html
 import cv2
 import numpy as np
 
-from .._images import UINT8_MAX, to_uint8
+from .._images import UINT8_MAX, put_text, to_uint8
 from .._validate import check_int, check_number
 from ..errors import InputError, SketchSoupError
 
@@ -298,19 +298,8 @@ def draw_marks(image, marks, *, zoom=1, radius=6):
             cv2.circle(canvas, centre, 1 << shift, colour, -1, cv2.LINE_AA, shift)
         if label:
             org = (int(dx + radius + 2), int(dy - radius - 1))
-            cv2.putText(
-                canvas,
-                str(label),
-                org,
-                cv2.FONT_HERSHEY_SIMPLEX,
-                0.45,
-                (255, 255, 255),
-                3,
-                cv2.LINE_AA,
-            )
-            cv2.putText(
-                canvas, str(label), org, cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1, cv2.LINE_AA
-            )
+            put_text(canvas, str(label), org, 0.45, (255, 255, 255), 3)
+            put_text(canvas, str(label), org, 0.45, colour)
     return canvas
 
 
@@ -427,16 +416,7 @@ def grid_picture(thumbs, labels, *, columns, rows, cell, outlines=None):
         text = str(text)
         if len(text) > width:
             text = text[: width - 1] + "~"
-        cv2.putText(
-            pic,
-            text,
-            (x, y + cell + GRID_LABEL - 3),
-            cv2.FONT_HERSHEY_SIMPLEX,
-            GRID_FONT_SCALE,
-            GRID_TEXT_COLOUR,
-            1,
-            cv2.LINE_AA,
-        )
+        put_text(pic, text, (x, y + cell + GRID_LABEL - 3), GRID_FONT_SCALE, GRID_TEXT_COLOUR)
     return pic
 
 

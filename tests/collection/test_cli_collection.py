@@ -1,9 +1,11 @@
 """The collection sub-commands: index, path, anchors, explore."""
 
 import json
+import os
 
 import pytest
 
+from sketchsoup_nb import io
 from sketchsoup_nb.cli import main
 from sketchsoup_nb.datasets import synthetic_silhouettes
 
@@ -142,3 +144,33 @@ def test_collection_outputs_never_overwrite_inputs_and_ask_for_force(fish, capsy
     assert "pass --force" in capsys.readouterr().err
     assert main([*args, *outs, "--force"]) == 0
     assert (where / "r.txt").read_text().split()[0] == a
+
+
+def test_a_file_name_that_is_not_utf8_goes_through_path_and_explore(tmp_path, capsys):
+    # Issue 16, item 6: such a name crashed every command after all the work (the
+    # sheet's label segfaulted OpenCV, the ids file was left empty).
+    data = synthetic_silhouettes(10, "fish", seed=2, size=96, dims=1, colour=False)
+    data.save(tmp_path / "fish")
+    odd = b"fish_\xff\xfe"
+    os.rename(
+        os.fsencode(tmp_path / "fish" / f"{data.names[0]}.png"),
+        os.fsencode(tmp_path / "fish") + b"/" + odd + b".png",
+    )
+    name = os.fsdecode(odd)
+    common = ["--cache", str(tmp_path / "c.sqlite"), "--k", "4", "--quiet"]
+    ids, sheet = tmp_path / "p.txt", tmp_path / "p.png"
+    args = ["--ids", str(ids), "--sheet", str(sheet)]
+    assert (
+        main(
+            ["path", str(tmp_path / "fish"), *common, "--from", name, "--to", data.names[5], *args]
+        )
+        == 0
+    )
+    lines = ids.read_bytes().split(b"\n")
+    assert lines[0] == odd and lines[-2] == data.names[5].encode()
+    assert io.read_image(sheet).shape[0] > 0
+    assert "fish_\\udcff\\udcfe" in capsys.readouterr().out
+    out = tmp_path / "e.json"
+    explore = ["explore", str(tmp_path / "fish"), *common, "--start", name, "--length", "4"]
+    assert main([*explore, "--ids", str(out), "--sheet", str(tmp_path / "e.png")]) == 0
+    assert json.loads(out.read_text())["ids"][0] == name
