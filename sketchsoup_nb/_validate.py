@@ -17,6 +17,7 @@ from .errors import InputError
 __all__ = [
     "MAX_PIXELS",
     "check_array_image",
+    "check_image_shape",
     "check_choice",
     "check_finite",
     "check_int",
@@ -142,20 +143,11 @@ def check_finite(array, name):
     return array
 
 
-def check_array_image(image, name, *, min_side=8, max_pixels=None):
-    """Check an in-memory image and return it as float32 in [0, 1].
+def check_image_shape(image, name, *, min_side=8, max_pixels=None):
+    """Check an image array's shape: (H, W), (H, W, 3) or (H, W, 4), within the size limits.
 
-    Accepts bool, uint8, uint16 and float arrays of shape (H, W), (H, W, 1),
-    (H, W, 3) or (H, W, 4). Integer images are scaled by their type's maximum;
-    float images must already lie in [0, 1]. Channels are kept (RGB order).
+    Returns the array, an (H, W, 1) one as (H, W).
     """
-    if not isinstance(image, np.ndarray):
-        try:
-            image = np.asarray(image)
-        except Exception as exc:
-            raise InputError(f"{name} is not an image array: {exc}") from None
-    if image.dtype == object or image.dtype.kind not in "biuf":
-        raise InputError(f"{name} must be a numeric image array, got dtype {image.dtype}")
     if image.ndim == 3 and image.shape[2] == 1:
         image = image[:, :, 0]
     if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] not in (3, 4)):
@@ -173,20 +165,37 @@ def check_array_image(image, name, *, min_side=8, max_pixels=None):
             f"{name} has {h * w / 1e6:.1f} megapixels, over the limit of {limit / 1e6:.1f}: "
             "resize it, or raise max_pixels"
         )
+    return image
+
+
+def check_array_image(image, name, *, min_side=8, max_pixels=None):
+    """Check an in-memory image and return it as float32 in [0, 1].
+
+    Accepts bool, uint8, uint16 and float arrays of shape (H, W), (H, W, 1),
+    (H, W, 3) or (H, W, 4). Integer images are scaled by their type's maximum;
+    float images must already lie in [0, 1]. Channels are kept (RGB order).
+    """
+    if not isinstance(image, np.ndarray):
+        try:
+            image = np.asarray(image)
+        except Exception as exc:
+            raise InputError(f"{name} is not an image array: {exc}") from None
+    if image.dtype == object or image.dtype.kind not in "biuf":
+        raise InputError(f"{name} must be a numeric image array, got dtype {image.dtype}")
+    image = check_image_shape(image, name, min_side=min_side, max_pixels=max_pixels)
     if image.dtype == bool:
         return image.astype(np.float32)
     if image.dtype.kind in "iu":
-        info = np.iinfo(image.dtype)
-        if image.dtype.kind == "i" and image.min() < 0:
-            raise InputError(f"{name} has negative pixel values; expected 0 to {info.max}")
-        top = (
-            255.0 if image.dtype.itemsize == 1 else 65535.0 if image.dtype.itemsize == 2 else None
-        )
+        # White is the type's unsigned maximum: 8 and 16 bits only (exact in float32).
+        top = {1: 255.0, 2: 65535.0}.get(image.dtype.itemsize)
         if top is None:
             raise InputError(f"{name} has dtype {image.dtype}; use uint8, uint16 or float")
-        if image.max() > top:
-            raise InputError(f"{name} has values above {top:g} for dtype {image.dtype}")
-        return (image.astype(np.float32) / np.float32(top)).astype(np.float32)
+        if image.dtype.kind == "i" and image.min() < 0:
+            raise InputError(
+                f"{name} has negative pixel values; expected 0 to {np.iinfo(image.dtype).max}"
+            )
+        out = image.astype(np.float32)  # one float copy, divided in place
+        return np.divide(out, np.float32(top), out=out)
     check_finite(image, name)
     lo, hi = float(image.min()), float(image.max())
     if lo < 0.0 or hi > 1.0:

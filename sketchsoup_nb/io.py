@@ -260,38 +260,46 @@ def read_image(path, *, mode="rgb", max_pixels=None):
             f"image file '{path}' could not be decoded{said}: it is truncated, corrupt or not "
             f"really a {path.suffix.lstrip('.').upper()} file; re-export it"
         )
+    # RGB order, on the 8- or 16-bit pixels (a cheaper copy than one of floats).
     if raw.ndim == 3 and raw.shape[2] == 3:
         raw = raw[:, :, ::-1]
     elif raw.ndim == 3 and raw.shape[2] == 4:
-        raw = raw[:, :, [2, 1, 0, 3]]
+        raw = cv2.cvtColor(raw, cv2.COLOR_BGRA2RGBA)
     elif raw.ndim == 3 and raw.shape[2] == 2:  # grey + alpha
         raw = raw[:, :, [0, 0, 0, 1]]
-    image = check_array_image(
-        np.ascontiguousarray(raw), f"image file '{path}'", min_side=_MIN_SIDE, max_pixels=limit
-    )
+    image = check_array_image(raw, f"image file '{path}'", min_side=_MIN_SIDE, max_pixels=limit)
+    del raw, data
     return _convert_mode(image, mode)
 
 
 def _convert_mode(image, mode):
-    """Convert a float image with 1, 3 or 4 channels to the requested mode."""
-    if image.ndim == 2:
-        rgb, alpha = np.repeat(image[:, :, None], 3, axis=2), None
-    elif image.shape[2] == 4:
-        rgb, alpha = image[:, :, :3], image[:, :, 3]
-    else:
-        rgb, alpha = image, None
+    """Convert a float image with 1, 3 or 4 channels to the requested mode.
+
+    Each mode costs one output array beyond the input (a 40-megapixel RGBA
+    file read as grey needs its RGBA floats and one grey plane, no more).
+    """
     if mode == "rgba":
-        a = np.ones(rgb.shape[:2], np.float32) if alpha is None else alpha
-        return np.ascontiguousarray(np.dstack([rgb, a]), dtype=np.float32)
-    if alpha is not None:
-        rgb = rgb * alpha[:, :, None] + (1.0 - alpha[:, :, None])
+        if image.ndim == 3 and image.shape[2] == 4:
+            return np.ascontiguousarray(image, dtype=np.float32)
+        out = np.ones((*image.shape[:2], 4), np.float32)
+        out[:, :, :3] = image[:, :, None] if image.ndim == 2 else image
+        return out
+    alpha = image[:, :, 3] if image.ndim == 3 and image.shape[2] == 4 else None
     if mode == "rgb":
-        return np.ascontiguousarray(rgb, dtype=np.float32)
-    if image.ndim == 2:
+        if image.ndim == 2:
+            return np.repeat(image[:, :, None], 3, axis=2).astype(np.float32, copy=False)
+        out = np.ascontiguousarray(image[:, :, :3], np.float32)  # a copy only when it has alpha
+    elif image.ndim == 2:
         return np.ascontiguousarray(image, dtype=np.float32)
-    # Rec. 601 luma, the weights OpenCV's COLOR_RGB2GRAY uses.
-    grey = rgb @ np.array([0.299, 0.587, 0.114], np.float32)
-    return np.clip(grey, 0.0, 1.0).astype(np.float32)
+    else:
+        # Rec. 601 luma, the weights OpenCV's COLOR_RGB2GRAY uses.
+        out = image[:, :, :3] @ np.array([0.299, 0.587, 0.114], np.float32)
+    if alpha is not None:
+        # Composited on white paper, in place: c a + (1 - a) = (c - 1) a + 1.
+        out -= 1.0
+        out *= alpha[:, :, None] if out.ndim == 3 else alpha
+        out += 1.0
+    return np.clip(out, 0.0, 1.0, out=out) if out.ndim == 2 else out
 
 
 @dataclass(frozen=True)

@@ -569,3 +569,31 @@ def test_written_files_get_the_usual_permissions(tmp_path):
     mask = os.umask(0)
     os.umask(mask)
     assert out.stat().st_mode & 0o777 == 0o666 & ~mask
+
+
+@pytest.mark.parametrize("mode", ["rgba", "rgb", "grey"])
+def test_a_16bit_rgba_file_costs_little_more_than_its_pixels(tmp_path, mode):
+    # Issue 16, item 2: a 40 MP 16-bit RGBA file peaked at 56 bytes per pixel. The least
+    # a reader needs is the decoded 8 bytes plus the float output (16, 12 or 4); allow 30.
+    import tracemalloc
+
+    h, w = 600, 800
+    img = np.empty((h, w, 4), np.uint16)
+    img[..., 0] = np.linspace(0, 65535, w, dtype=np.uint16)[None]
+    img[..., 1] = np.linspace(0, 65535, h, dtype=np.uint16)[:, None]
+    img[..., 2], img[..., 3] = 30000, 65535
+    img[100:200, 100:300, 3] = 20000
+    path = tmp_path / "deep.png"
+    cv2.imwrite(str(path), img)
+    tracemalloc.start()
+    try:
+        out = io.read_image(path, mode=mode)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak - path.stat().st_size <= 30 * h * w
+    # And the values are right: BGRA to RGBA, composited on white for rgb and grey.
+    rgba = img[..., [2, 1, 0, 3]].astype(np.float64) / 65535
+    rgb = rgba[..., :3] * rgba[..., 3:] + 1 - rgba[..., 3:]
+    want = {"rgba": rgba, "rgb": rgb, "grey": rgb @ [0.299, 0.587, 0.114]}[mode]
+    np.testing.assert_allclose(out, want, atol=2e-6)

@@ -119,6 +119,24 @@ def test_unusable_images_are_reported_and_skipped(tmp_path):
         coll.smooth_path("blank", coll.ids[0])
 
 
+def test_hostile_files_in_a_folder_are_skipped_not_fatal(tmp_path):
+    # Issue 16, item 2: a sparse multi-gigabyte PNG was read whole (then cv2.error), and
+    # one such file aborted the whole folder; a Radiance HDR named .png was decoded (2.6 GB)
+    # before any size check. Each is now one skipped image with its reason.
+    _folder(tmp_path, 4)
+    with open(tmp_path / "sparse.png", "wb") as f:
+        f.write(b"\x89PNG\r\n\x1a\n")
+        f.truncate(600 * 2**20)  # a hole: 600 MiB on paper, nothing on disk
+    (tmp_path / "hdr.png").write_bytes(
+        b"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y 20000 +X 20000\n" + bytes(4096)
+    )
+    with pytest.warns(UserWarning, match="skipped 2 of 6 images"):
+        coll = Collection.from_folder(tmp_path, n_jobs=1)
+    assert sorted(coll.skipped) == ["hdr", "sparse"] and len(coll) == 4
+    assert "MiB, over the limit" in coll.skipped["sparse"]
+    assert "could not be decoded" in coll.skipped["hdr"]
+
+
 def test_fewer_than_three_images(tmp_path):
     _folder(tmp_path, 2)
     with pytest.raises(InputError, match="at least 3"):
