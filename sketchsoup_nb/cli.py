@@ -79,7 +79,34 @@ def _write_samples(out, *, seed, size, quiet):
     return written
 
 
+#: The file that marks a folder as written by ``samples`` or ``demo`` (so a rerun may replace it).
+OUTPUT_MARK = ".sketchsoup_nb-output"
+
+
+def _claim_folder(out, command, force):
+    """Make ``out`` a folder this command may fill: missing, empty, its own, or ``--force``.
+
+    ``samples`` and ``demo`` write many files of fixed names; pointed at a
+    folder of the user's own, they would replace whatever shares a name.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise SketchSoupError(f"--out '{out}' is a file, not a folder; give a folder name")
+    held = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
+    if held and not (out / OUTPUT_MARK).is_file() and not force:
+        shown = ", ".join(held[:3]) + (f" and {len(held) - 3} more" if len(held) > 3 else "")
+        raise SketchSoupError(
+            f"--out '{out}' already holds {shown}, and sketchsoup-nb did not write it; choose "
+            f"a new or empty folder, or pass --force to write into it (files with the names "
+            f"{command} writes are replaced)"
+        )
+    out.mkdir(parents=True, exist_ok=True)
+    (out / OUTPUT_MARK).write_text(f"written by sketchsoup-nb {command}\n")
+    return out
+
+
 def cmd_samples(args):
+    _claim_folder(args.out, "samples", args.force)
     written = _write_samples(args.out, seed=args.seed, size=args.size, quiet=args.quiet)
     for (group, name), (folder, _) in written.items():
         print(f"{group}/{name}: {folder}")
@@ -717,8 +744,7 @@ def _write_index(out, sections, notes=()):
 
 
 def cmd_demo(args):
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _claim_folder(args.out, "demo", args.force)
     t0 = time.perf_counter()
     ctx = {
         "samples": _write_samples(
@@ -760,10 +786,11 @@ def build_parser():
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     p = sub.add_parser("samples", help="write the generated sample sketches and silhouettes")
-    p.add_argument("--out", required=True, help="folder to write into")
+    p.add_argument("--out", required=True, help="folder to write into (new, empty, or ours)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--size", type=int, default=512, help="sketch size in pixels")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--force", action="store_true", help="write into a folder of other files")
     p.set_defaults(func=cmd_samples)
 
     p = sub.add_parser("register", help="register sketches (SketchSoup section 3), save a space")
@@ -871,10 +898,11 @@ def build_parser():
     p = sub.add_parser(
         "demo", help="run every pipeline stage on the sample data, write index.html"
     )
-    p.add_argument("--out", required=True, help="folder to write into")
+    p.add_argument("--out", required=True, help="folder to write into (new, empty, or ours)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--size", type=int, default=512, help="sketch size in pixels")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--force", action="store_true", help="write into a folder of other files")
     p.set_defaults(func=cmd_demo)
     return parser
 

@@ -48,6 +48,24 @@ def test_unwritable_output_is_one_line_exit_2(tmp_path):
     assert "Traceback" not in r.stderr and r.stderr.strip().count("\n") == 0
 
 
+def test_samples_and_demo_never_fill_a_folder_of_other_files(tmp_path):
+    # Issue 16, item 3: `samples --out ~/my_sketches` replaced any file sharing a name.
+    mine = tmp_path / "mine"
+    (mine / "sketches" / "mug").mkdir(parents=True)
+    (mine / "sketches" / "mug" / "view_00.png").write_bytes(b"my own drawing")
+    for command in ("samples", "demo"):
+        r = run(command, "--out", str(mine), "--quiet", "--size", "64")
+        assert r.returncode == 2 and "--force" in r.stderr and "sketches" in r.stderr
+        assert r.stderr.strip().count("\n") == 0
+    assert (mine / "sketches" / "mug" / "view_00.png").read_bytes() == b"my own drawing"
+    # A folder it wrote itself may be written again, and --force writes anywhere.
+    ours = tmp_path / "ours"
+    assert cli.main(["samples", "--out", str(ours), "--size", "64", "--quiet"]) == 0
+    assert cli.main(["samples", "--out", str(ours), "--size", "64", "--quiet"]) == 0
+    assert cli.main(["samples", "--out", str(mine), "--size", "64", "--quiet", "--force"]) == 0
+    assert (mine / "sketches" / "mug" / "view_00.png").read_bytes() != b"my own drawing"
+
+
 def test_samples_writes_loadable_data(tmp_path):
     assert cli.main(["samples", "--out", str(tmp_path), "--size", "128", "--quiet"]) == 0
     sk = sorted((tmp_path / "sketches").iterdir())
