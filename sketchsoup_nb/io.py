@@ -145,11 +145,7 @@ def list_images(folder, *, name="folder"):
     ignored (a dataset folder may hold a ``labels.csv``). An empty result is
     an error that lists what the folder does hold.
     """
-    folder = Path(folder)
-    if not folder.exists():
-        raise InputError(f"{name} '{folder}' does not exist: check the spelling or the path")
-    if not folder.is_dir():
-        raise InputError(f"{name} '{folder}' is not a folder")
+    folder = _validate.check_path(folder, name, kind="dir")
     files = sorted(
         p
         for p in folder.iterdir()

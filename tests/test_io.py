@@ -597,3 +597,16 @@ def test_a_16bit_rgba_file_costs_little_more_than_its_pixels(tmp_path, mode):
     rgb = rgba[..., :3] * rgba[..., 3:] + 1 - rgba[..., 3:]
     want = {"rgba": rgba, "rgb": rgb, "grey": rgb @ [0.299, 0.587, 0.114]}[mode]
     np.testing.assert_allclose(out, want, atol=2e-6)
+
+
+def test_a_folder_argument_says_what_it_really_is(tmp_path):
+    # Issue 16, item 6: a fifo was "a folder", a symlink loop "does not exist".
+    loop = tmp_path / "loop"
+    os.symlink(loop, loop)
+    with pytest.raises(InputError, match="link that leads nowhere"):
+        io.list_images(loop)
+    os.mkfifo(tmp_path / "fifo")
+    with pytest.raises(InputError, match="'.*fifo' is not a folder"):
+        io.list_images(tmp_path / "fifo")
+    with pytest.raises(InputError, match="does not exist"):
+        io.list_images(tmp_path / "missing")
