@@ -8,6 +8,7 @@ interrupted command exits with 130.
 import argparse
 import html
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -220,6 +221,12 @@ def _floats(text, name, count=None):
     return values
 
 
+def _extent_text(space):
+    x0, x1, y0, y1 = space.extent
+    shape = "a line" if space.design.is_1d else "a plane"
+    return f"x {x0:.3g}..{x1:.3g}, y {y0:.3g}..{y1:.3g} ({shape})"
+
+
 def cmd_render(args):
     import numpy as np
 
@@ -230,16 +237,49 @@ def cmd_render(args):
 
     _check_outputs(args, [(args.out, "--out", io.IMAGE_EXTENSIONS)], [args.space])
     space = SketchSpace.load(args.space)
-    if (args.at is None) == (args.weights is None):
-        raise InputError("give exactly one of --at X,Y (a point of the design space) or --weights")
-    if args.at is not None:
-        weights = space.weights_at(np.array(_floats(args.at, "--at", 2)))
-    else:
+    given = [a for a in (args.at, args.at_unit, args.weights) if a is not None]
+    if len(given) != 1:
+        raise InputError(
+            "give exactly one of --at X,Y (a point of the design space), --at-unit U,V (in "
+            "[0, 1] across its extent) or --weights (one per sketch)"
+        )
+    if args.weights is not None:
         weights = np.array(_floats(args.weights, "--weights", space.n))
+    else:
+        if args.at is not None:
+            xy = np.array(_floats(args.at, "--at", 2))
+        else:
+            uv = _floats(args.at_unit, "--at-unit", 2)
+            if not all(0.0 <= v <= 1.0 for v in uv):
+                raise InputError(f"--at-unit must be two numbers in [0, 1], got {args.at_unit}")
+            xy = space.from_unit(uv)
+        weights = space.weights_at(xy)
+        if not space.inside(xy):
+            print(
+                f"warning: ({xy[0]:g}, {xy[1]:g}) is outside the design space, which spans "
+                f"{_extent_text(space)}; rendering its nearest point on the edge",
+                file=sys.stderr,
+            )
     image = space.render(weights, k=args.k, mode=args.mode, source=args.source)
     io.save_image(args.out, image)
     shown = ", ".join(f"{w:.2f}" for w in check_weights(weights, "weights", space.n))
     print(f"rendered weights [{shown}] with k={args.k:g} to {args.out}")
+    return 0
+
+
+def cmd_info(args):
+    from .sketch import SketchSpace
+
+    space = SketchSpace.load(args.space)
+    h, w = space.shape
+    print(f"{args.space}: {space.n} sketches of {w}x{h} pixels")
+    print(f"design space: {_extent_text(space)}")
+    for i, (x, y) in enumerate(space.embedding):
+        print(f"  sketch {i} at {x:.3g},{y:.3g}")
+    print(
+        "render a point with --at=X,Y inside that range (write --at=-1,2 or --at -1,2), "
+        "or --at-unit U,V in [0, 1] across it"
+    )
     return 0
 
 
@@ -805,7 +845,11 @@ def build_parser():
     p = sub.add_parser("render", help="render an interpolated sketch from a saved space")
     p.add_argument("space", help="a .npz written by 'register'")
     p.add_argument(
-        "--at", help="X,Y: a point of the design space (write --at=-1.5,2 for negatives)"
+        "--at",
+        help="X,Y: a point of the design space ('sketchsoup-nb info SPACE' prints its range)",
+    )
+    p.add_argument(
+        "--at-unit", help="U,V in [0, 1]: a point across the design space's extent (0,0 to 1,1)"
     )
     p.add_argument("--weights", help="a,b,c,...: one contribution per sketch, summing to 1")
     p.add_argument("--k", type=float, default=2.0, help="blending non-linearity in [0, 5]")
@@ -814,6 +858,10 @@ def build_parser():
     p.add_argument("--out", required=True, help="PNG file to write")
     p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("info", help="what a saved space holds: sketches, the design space's range")
+    p.add_argument("space", help="a .npz written by 'register'")
+    p.set_defaults(func=cmd_info)
 
     p = sub.add_parser("tour", help="a GIF or MP4 loop through the design space")
     p.add_argument("space", help="a .npz written by 'register'")
@@ -907,6 +955,28 @@ def build_parser():
     return parser
 
 
+#: Options whose value is a list of numbers that may start with a minus sign.
+NUMBER_OPTIONS = ("--at", "--at-unit", "--weights")
+
+
+def _joined_numbers(argv):
+    """``--at -1,2`` as ``--at=-1,2``: argparse takes "-1,2" for an option otherwise."""
+    out, k = [], 0
+    while k < len(argv):
+        a = argv[k]
+        if (
+            a in NUMBER_OPTIONS
+            and k + 1 < len(argv)
+            and re.fullmatch(r"-[\d.][\d.,eE+-]*", argv[k + 1])
+        ):
+            out.append(f"{a}={argv[k + 1]}")
+            k += 2
+            continue
+        out.append(a)
+        k += 1
+    return out
+
+
 def main(argv=None):
     """Run the command line; return the exit status."""
     for stream in (sys.stdout, sys.stderr):
@@ -914,7 +984,7 @@ def main(argv=None):
         if hasattr(stream, "reconfigure"):
             stream.reconfigure(errors="backslashreplace")
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_joined_numbers(sys.argv[1:] if argv is None else list(argv)))
     if args.command is None:
         parser.print_help()
         return EXIT_USAGE

@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 
 from .._images import to_uint8
-from .._validate import check_int, check_weights
+from .._validate import check_finite, check_int, check_weights
 from ..errors import FormatError, InputError
 from ..io import atomic_path
 from ._blend import PNG_PARAMS, Renderer
@@ -74,6 +74,17 @@ def _check_array_sizes(path):
                     f"({size / 2**30:.1f} GiB): more than a sketch space holds; it is damaged "
                     "or crafted"
                 )
+
+
+def _point(xy, name):
+    """``xy`` as a finite float64 (2,) point, or an InputError naming it."""
+    try:
+        out = np.asarray(xy, np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be two numbers (x, y), got {xy!r}") from None
+    if out.shape != (2,):
+        raise InputError(f"{name} must be two numbers (x, y), got shape {out.shape}")
+    return check_finite(out, name)
 
 
 class SketchSpace:
@@ -297,6 +308,36 @@ class SketchSpace:
         Outside the hull, those of the nearest point on the hull.
         """
         return self.design.weights_at(xy)
+
+    @property
+    def extent(self):
+        """(x_min, x_max, y_min, y_max) of the sketches' positions in the design space."""
+        p = self.design.points
+        return (
+            float(p[:, 0].min()),
+            float(p[:, 0].max()),
+            float(p[:, 1].min()),
+            float(p[:, 1].max()),
+        )
+
+    def inside(self, xy):
+        """Whether ``xy`` is in the design space: in the hull of the sketches' positions.
+
+        On a line layout (:attr:`DesignSpace.is_1d`), a point is inside when it
+        projects between the line's ends, at any distance from the line.
+        Outside, :meth:`weights_at` gives the nearest point of the hull.
+        """
+        xy = _point(xy, "xy")
+        p = self.design.points
+        gap = xy - self.weights_at(xy) @ p
+        off = abs(float(gap @ _line_direction(p))) if self.design.is_1d else float(np.hypot(*gap))
+        return off <= 1e-9 * max(float(np.ptp(p, axis=0).max()), 1e-12)
+
+    def from_unit(self, uv):
+        """The design-space point at ``uv`` in [0, 1]^2 of :attr:`extent` ((0, 0): lower left)."""
+        uv = _point(uv, "uv")
+        x0, x1, y0, y1 = self.extent
+        return np.array([x0 + uv[0] * (x1 - x0), y0 + uv[1] * (y1 - y0)])
 
     # -- rendering (sections 4.1, 4.2) ---------------------------------------------------------
 

@@ -129,6 +129,51 @@ def test_save_load_keeps_the_design(space, tmp_path):
     space.flip(1)
 
 
+def test_inside_extent_and_unit_points(space):
+    e = space.design.points
+    x0, x1, y0, y1 = space.extent
+    assert (x0, x1, y0, y1) == (e[:, 0].min(), e[:, 0].max(), e[:, 1].min(), e[:, 1].max())
+    assert space.inside(e.mean(0)) and all(space.inside(p) for p in e)
+    assert not space.inside((x1 + (x1 - x0), y0)) and not space.inside((100 * x1, 100 * y1))
+    np.testing.assert_allclose(space.from_unit((0, 1)), (x0, y1))
+    np.testing.assert_allclose(space.from_unit((0.5, 0.5)), ((x0 + x1) / 2, (y0 + y1) / 2))
+    with pytest.raises(InputError, match="xy"):
+        space.inside((np.nan, 0))
+    with pytest.raises(InputError, match="two numbers"):
+        space.inside((1, 2, 3))
+
+
+def test_cli_info_and_render_say_where_the_design_space_is(space, tmp_path, capsys):
+    # Issue 17, item 5: --at=100,100 snapped silently to one sketch; --at -1,2 was refused.
+    path = tmp_path / "s.npz"
+    space.save(path)
+    capsys.readouterr()
+    assert cli.main(["info", str(path)]) == 0
+    out = capsys.readouterr().out
+    x0, x1, y0, y1 = space.extent
+    assert f"x {x0:.3g}..{x1:.3g}, y {y0:.3g}..{y1:.3g}" in out and f"{space.n} sketches" in out
+    far = f"{100 * max(abs(x0), abs(x1))},0"
+    assert cli.main(["render", str(path), f"--at={far}", "--out", str(tmp_path / "a.png")]) == 0
+    err = capsys.readouterr().err
+    assert "outside the design space" in err and f"x {x0:.3g}..{x1:.3g}" in err
+    mx, my = space.embedding.mean(0)
+    negative = f"{mx - 1e-3:.6f},{my:.6f}" if mx - 1e-3 < 0 else f"-{abs(x1) + 1},{my:.6f}"
+    assert negative.startswith("-")
+    assert cli.main(["render", str(path), "--at", negative, "--out", str(tmp_path / "b.png")]) == 0
+    assert (
+        cli.main(["render", str(path), "--at-unit", "0.5,0.5", "--out", str(tmp_path / "c.png")])
+        == 0
+    )
+    img = ss.read_image(tmp_path / "c.png", mode="grey")
+    want = space.render(space.weights_at(space.from_unit((0.5, 0.5))))
+    np.testing.assert_allclose(img, want, atol=1 / 255 + 1e-6)
+    assert (
+        cli.main(["render", str(path), "--at-unit", "1.5,0", "--out", str(tmp_path / "d.png")])
+        == 2
+    )
+    assert "[0, 1]" in capsys.readouterr().err
+
+
 def test_cli_render_and_tour(space, tmp_path):
     path = tmp_path / "s.npz"
     space.save(path)
