@@ -2,11 +2,17 @@
 
 Every row is keyed by content hashes of the images and a digest of the
 parameters that produced it, so renaming a file costs nothing, changing its
-bytes invalidates its rows, and two parameter settings share one file. Each
-row carries a CRC-32 of its blobs, checked on read: a damaged row is a
-:class:`~sketchsoup_nb.errors.FormatError`, never a silently wrong shape.
+bytes invalidates its rows, and two parameter settings share one file. A damaged
+row is a :class:`~sketchsoup_nb.errors.FormatError`, never a silently wrong
+shape.
 Only the main process writes; workers return results, and each batch is one
 committed transaction, so a killed build loses at most the batch in flight.
+
+Every row carries a CRC-32 of all its columns, keys and numbers included, and
+every field is checked on read (types, ranges, lengths, finiteness), so a
+flipped bit or a crafted row is a :class:`~sketchsoup_nb.errors.FormatError`
+naming the file and the field. A foreign SQLite file is read, never changed;
+a read-only cache answers what it holds and refuses only new work.
 
 The store owns its keys and its encoding: it derives every parameter digest
 from the collection's settings, keeps histograms as uint8 counts and gives
@@ -18,8 +24,10 @@ positions, never hashes: file positions while the folder is read
 
 import hashlib
 import json
+import math
 import os
 import sqlite3
+import struct
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +36,7 @@ import numpy as np
 
 from ..errors import FormatError, InputError, SketchSoupError
 from ..shape import Descriptor, tangent_angles
-from ._graph import PREFILTER
+from ._graph import PREFILTER, global_descriptor
 
 __all__ = [
     "FORMAT",
@@ -42,7 +50,12 @@ __all__ = [
 ]
 
 FORMAT = "sketchsoup_nb.collection"
-VERSION = 1
+#: Version 2: the row checksums cover every column (version 1 covered the blobs only).
+VERSION = 2
+#: The version in the parameter digests. A file of another format version is
+#: refused whole, so its rows never meet these keys; the digests stay those
+#: version 1 wrote.
+_DIGEST_VERSION = 1
 
 #: The settings a contour and its descriptor depend on (the key of the shapes;
 #: matches add ``occlusion``, triplet energies ``lam`` too).
@@ -63,10 +76,6 @@ CREATE TABLE IF NOT EXISTS energies (
     middle TEXT NOT NULL, params TEXT NOT NULL, neighbours TEXT NOT NULL,
     energies BLOB NOT NULL, crc INTEGER NOT NULL,
     PRIMARY KEY (middle, params));
-"""
-
-#: Added after version 1 was first written; created on open when missing.
-_GRAPHS = """
 CREATE TABLE IF NOT EXISTS graphs (
     key TEXT PRIMARY KEY, pairs INTEGER NOT NULL, edges BLOB NOT NULL,
     distances BLOB NOT NULL, crc INTEGER NOT NULL);
@@ -75,15 +84,44 @@ CREATE TABLE IF NOT EXISTS graphs (
 
 def params_key(params):
     """A short stable digest of a parameter dictionary (plus the format version)."""
-    text = json.dumps({"version": VERSION, **params}, sort_keys=True)
+    text = json.dumps({"version": _DIGEST_VERSION, **params}, sort_keys=True)
     return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
-def _crc(*blobs):
+def _crc(*values):
+    """CRC-32 of the columns of a row, each with its SQLite type and length."""
     c = 0
-    for b in blobs:
-        c = zlib.crc32(b if b is not None else b"", c)
+    for v in values:
+        if v is None:
+            tag, data = b"N", b""
+        elif isinstance(v, bytes):
+            tag, data = b"B", v
+        elif isinstance(v, str):
+            tag, data = b"T", v.encode("utf-8", "surrogatepass")
+        elif isinstance(v, float):
+            tag, data = b"R", struct.pack("<d", v)
+        else:
+            tag, data = b"I", struct.pack("<q", v)
+        c = zlib.crc32(tag + struct.pack("<Q", len(data)) + data, c)
     return c
+
+
+def _columns(db, table):
+    """(name, type, not null, default, primary key) of every column of a table."""
+    return [tuple(r[1:]) for r in db.execute(f"PRAGMA table_info({table})")]
+
+
+def _expected_columns():
+    db = sqlite3.connect(":memory:")
+    try:
+        db.executescript(_SCHEMA)
+        return {t: _columns(db, t) for t in ("meta", "shapes", "matches", "energies", "graphs")}
+    finally:
+        db.close()
+
+
+#: The columns each table of a cache has.
+_TABLES = _expected_columns()
 
 
 def _file_hash(path):
@@ -125,21 +163,42 @@ def _journal(db):
         # NORMAL is durable in WAL mode against a killed process; only a
         # power cut can lose the last transactions, never corrupt the file.
         db.execute("PRAGMA synchronous=NORMAL")
-    except sqlite3.OperationalError:
-        pass
+    except sqlite3.DatabaseError:
+        pass  # read-only, locked or damaged: the reads that follow say which
+
+
+def _is_read_only(exc):
+    text = str(exc).lower()
+    return "readonly" in text or "read-only" in text
+
+
+def _is_locked(exc):
+    text = str(exc).lower()
+    return "locked" in text or "busy" in text
+
+
+def _lock_error(path):
+    return SketchSoupError(
+        f"cache '{path}' is locked by another process (waited {LOCK_WAIT:g} s); wait for "
+        "it to finish and run again"
+    )
 
 
 def _open_error(path, exc):
     """The true reason an SQLite file could not be opened or read."""
-    text = str(exc).lower()
-    if "locked" in text or "busy" in text:
-        return SketchSoupError(
-            f"cache '{path}' is locked by another process (waited {LOCK_WAIT:g} s); wait for "
-            "it to finish and run again"
-        )
-    if "unable to open" in text:
-        return InputError(f"cache '{path}' cannot be opened ({exc}): check its permissions")
-    return FormatError(f"cache '{path}' could not be read ({exc}); pass another cache= file")
+    if isinstance(exc, sqlite3.OperationalError):
+        if _is_locked(exc):
+            return _lock_error(path)
+        if "unable to open" in str(exc).lower():
+            return InputError(f"cache '{path}' cannot be opened ({exc}): check its permissions")
+    return FormatError(
+        f"cache '{path}' is not a sketchsoup_nb collection cache or is damaged ({exc}); pass "
+        "another cache= file (or delete it if it is an old cache of ours)"
+    )
+
+
+def _finite(x):
+    return type(x) is float and math.isfinite(x)
 
 
 @dataclass(frozen=True, eq=False)
@@ -210,7 +269,9 @@ class Store:
     ----------
     path : str or Path or None
         The SQLite file; created with the schema when missing or empty. None
-        keeps everything in memory.
+        keeps everything in memory. A file that cannot be written (its own
+        permissions, or a read-only folder) is read as it is: it answers what
+        it holds, and only asking it to keep new work raises.
     settings : dict
         The collection's settings: every name of :data:`SHAPE_PARAMS`,
         ``occlusion`` and ``lam``. The digests the rows are keyed by are
@@ -219,14 +280,18 @@ class Store:
     Raises
     ------
     FormatError
-        The file is not SQLite, is damaged, is another program's database, or
-        was written by another format version.
+        The file is not SQLite, is damaged, is another program's database,
+        has tables of another shape, or was written by another format version.
+    InputError
+        The path is a folder, its folder is missing, or it cannot be created.
+    SketchSoupError
+        Another process holds the file locked for over :data:`LOCK_WAIT` s.
     """
 
     def __init__(self, path, settings):
         self.path = None if path is None else Path(path)
-        self.db = self._open(path)
         self.settings = dict(settings)
+        self.db = self._open(path)
         shape = {k: self.settings[k] for k in SHAPE_PARAMS}
         matches = {**shape, "occlusion": self.settings["occlusion"]}
         self._keys = {
@@ -238,6 +303,7 @@ class Store:
         self._rows = {}
         self._hashes = []
         self._where = {}
+        self._global_length = None
         #: The rank of every selected image in content-hash order: the
         #: orientation of the stored matches and the order of stored neighbours.
         self.order = np.empty(0, np.int64)
@@ -258,36 +324,62 @@ class Store:
                 "cache= file in a folder you can write"
             )
 
-    def _open(self, path):
-        if self.path is not None:
-            self._check_path()
-        fresh = self.path is None or not self.path.exists() or self.path.stat().st_size == 0
+    def _connect(self):
+        """The connection and the names of the tables, read before anything is changed."""
+        db = sqlite3.connect(self.path, timeout=LOCK_WAIT)
         try:
-            db = sqlite3.connect(":memory:" if path is None else self.path, timeout=LOCK_WAIT)
-            # Read what the file is before changing anything in it: a foreign
-            # SQLite file must come out of here as it went in.
-            tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master")}
+            return db, {r[0] for r in db.execute("SELECT name FROM sqlite_master")}
         except sqlite3.OperationalError as exc:
-            raise _open_error(self.path, exc) from None
-        except sqlite3.DatabaseError as exc:
-            raise FormatError(
-                f"cache '{self.path}' is not a sketchsoup_nb collection cache ({exc}); "
-                "pass another cache= file (or delete it if it is an old cache of ours)"
-            ) from None
-        if fresh or not tables:
-            _journal(db)
-            with db:
-                db.executescript(_SCHEMA + _GRAPHS)
-                db.executemany(
-                    "INSERT OR REPLACE INTO meta VALUES (?, ?)",
-                    [("format", FORMAT), ("version", str(VERSION))],
-                )
+            db.close()
+            if not (_is_read_only(exc) or "unable to open" in str(exc).lower()):
+                raise
+        # A write-ahead log that cannot be created next to a read-only file:
+        # read the file as it is (nothing can change it through us anyway).
+        uri = self.path.resolve().as_uri() + "?mode=ro&immutable=1"
+        db = sqlite3.connect(uri, uri=True, timeout=LOCK_WAIT)
+        return db, {r[0] for r in db.execute("SELECT name FROM sqlite_master")}
+
+    def _open(self, path):
+        if path is None:
+            db = sqlite3.connect(":memory:")
+            db.executescript(_SCHEMA)
+            db.executemany("INSERT INTO meta VALUES (?, ?)", self._meta())
             return db
+        self._check_path()
+        fresh = not self.path.exists() or self.path.stat().st_size == 0
+        try:
+            db, tables = self._connect()
+        except sqlite3.DatabaseError as exc:
+            raise _open_error(self.path, exc) from None
+        try:
+            if fresh or not tables:
+                self.db = db
+                _journal(db)
+                self._guarded(lambda: db.executescript(_SCHEMA))
+                self._write("INSERT OR REPLACE INTO meta VALUES (?, ?)", self._meta())
+                return db
+            self._check_format(db, tables)
+            _journal(db)
+            return db
+        except sqlite3.DatabaseError as exc:
+            db.close()
+            raise _open_error(self.path, exc) from None
+        except BaseException:
+            db.close()
+            raise
+
+    @staticmethod
+    def _meta():
+        return [("format", FORMAT), ("version", str(VERSION))]
+
+    def _check_format(self, db, tables):
+        """Refuse a file that is not a cache of this format version, reading only."""
         if "meta" not in tables:
             raise FormatError(
                 f"cache '{self.path}' is an SQLite file of another program (no 'meta' table); "
                 "pass a new cache= file"
             )
+        self._check_columns(db, "meta", "it is not a sketchsoup_nb collection cache")
         meta = dict(db.execute("SELECT key, value FROM meta"))
         if meta.get("format") != FORMAT:
             raise FormatError(
@@ -299,17 +391,21 @@ class Store:
                 f"cache '{self.path}' was written by format version {meta.get('version')}, this "
                 f"is version {VERSION}; delete it to rebuild"
             )
-        missing = {"shapes", "matches", "energies"} - tables
+        missing = set(_TABLES) - tables
         if missing:
             raise FormatError(f"cache '{self.path}' lacks tables {sorted(missing)}: it is damaged")
-        _journal(db)
-        if "graphs" not in tables:
-            try:
-                with db:
-                    db.executescript(_GRAPHS)
-            except sqlite3.OperationalError:
-                pass  # a read-only cache: graphs are rebuilt from the matches each time
-        return db
+        for table in _TABLES:
+            self._check_columns(db, table, "it is damaged")
+
+    def _check_columns(self, db, table, verdict):
+        found = _columns(db, table)
+        if found != _TABLES[table]:
+            names = [c[0] for c in found]
+            raise FormatError(
+                f"cache '{self.path}': its table '{table}' has the columns {names}, not those of "
+                f"format version {VERSION} {[c[0] for c in _TABLES[table]]} (or other types); "
+                f"{verdict}"
+            )
 
     def close(self):
         self.db.close()
@@ -317,36 +413,77 @@ class Store:
     def __len__(self):
         return len(self._hashes)
 
-    def _write(self, sql, rows):
+    def _guarded(self, write):
+        """Run ``write`` in one transaction; a failure says why, and nothing of it is kept."""
         try:
             with self.db:
-                self.db.executemany(sql, rows)
+                write()
         except sqlite3.OperationalError as exc:
             # A full disk, a read-only file or a lock: the transaction is rolled
             # back, everything committed before it stays.
-            text = str(exc).lower()
-            if "readonly" in text or "read-only" in text:
+            if _is_read_only(exc):
                 advice = (
                     "the cache is read-only: it still answers what it holds, but new work "
                     "needs a writable cache (make it writable, or copy it and pass the copy)"
                 )
-            elif "locked" in text or "busy" in text:
+            elif _is_locked(exc):
                 advice = (
                     f"another process has held the cache for over {LOCK_WAIT:g} s; "
                     "wait for it to finish and run again"
                 )
-            else:
+            elif "disk" in str(exc).lower() or "full" in str(exc).lower():
                 advice = "free some space and run again to continue"
+            else:
+                raise self._damaged(exc) from None
             raise SketchSoupError(
                 f"could not write to cache '{self.path}': {exc}; what was written before is "
                 f"kept; {advice}"
             ) from None
+        except sqlite3.DatabaseError as exc:
+            raise self._damaged(exc) from None
+
+    def _write(self, sql, rows):
+        self._guarded(lambda: self.db.executemany(sql, rows))
+
+    def _damaged(self, exc):
+        return FormatError(f"cache '{self.path}' is damaged ({exc}); delete it to rebuild")
 
     def _read(self, sql, args=()):
         try:
             return self.db.execute(sql, args).fetchall()
+        except sqlite3.OperationalError as exc:
+            if _is_locked(exc):
+                raise _lock_error(self.path) from None
+            raise self._damaged(exc) from None
         except sqlite3.DatabaseError as exc:
-            raise FormatError(f"cache '{self.path}' is damaged ({exc}); delete it") from None
+            raise self._damaged(exc) from None
+
+    def _bad(self, what, field, why):
+        """The error of a stored row whose ``field`` is wrong."""
+        return FormatError(
+            f"cache '{self.path}': {what} is damaged ({field}: {why}); delete the cache to rebuild"
+        )
+
+    def _checked(self, row, what):
+        """The columns of a row before its checksum, once the checksum is right."""
+        *values, crc = row
+        if type(crc) is not int or _crc(*values) != crc:
+            raise self._bad(what, "crc", "checksum mismatch")
+        return values
+
+    def _array(self, blob, dtype, what, field, *, size=None, step=None, finite=False):
+        """A blob as a 1-D array of ``dtype``, its byte length checked."""
+        itemsize = np.dtype(dtype).itemsize
+        if type(blob) is not bytes:
+            raise self._bad(what, field, f"a {type(blob).__name__}, not bytes")
+        if size is not None and len(blob) != size * itemsize:
+            raise self._bad(what, field, f"{len(blob)} bytes, not {size * itemsize}")
+        if len(blob) % (itemsize * (step or 1)):
+            raise self._bad(what, field, f"{len(blob)} bytes, not a multiple of {itemsize}")
+        out = np.frombuffer(blob, dtype)
+        if finite and not np.isfinite(out).all():
+            raise self._bad(what, field, "not finite")
+        return out
 
     # -- shapes -------------------------------------------------------------------------
 
@@ -362,15 +499,14 @@ class Store:
         """
         self._files = [_file_hash(p) for p in files]
         hashes = sorted(set(self._files))
-        key, m = self._keys["shapes"], self.settings["M"]
-        nbins = self.settings["n_dist"] * self.settings["n_theta"]
         for s in range(0, len(hashes), 500):
             chunk = hashes[s : s + 500]
             marks = ",".join("?" * len(chunk))
             for row in self._read(
-                f"SELECT * FROM shapes WHERE params = ? AND hash IN ({marks})", [key, *chunk]
+                f"SELECT * FROM shapes WHERE params = ? AND hash IN ({marks})",
+                [self._keys["shapes"], *chunk],
             ):
-                self._rows[row[0]] = self._decode_shape(row, m, nbins)
+                self._rows[row[0]] = self._decode_shape(row, set(chunk))
         first = {}
         for k, h in enumerate(self._files):
             first.setdefault(h, k)
@@ -391,13 +527,14 @@ class Store:
                         ("global", "<f8"),
                     )
                 ]
-                height, width = r["shape"]
-                out.append(
-                    (h, self._keys["shapes"], 1, None, height, width, r["mean_distance"])
-                    + (*blobs, _crc(*blobs))
-                )
+                height, width = (int(v) for v in r["shape"])
+                values = (h, self._keys["shapes"], 1, None, height, width)
+                values += (float(r["mean_distance"]), *blobs)
             else:
-                out.append((h, self._keys["shapes"], 0, r["reason"], *[None] * 7, 0))
+                # A reason may hold a file name that is not UTF-8.
+                reason = str(r["reason"]).encode("utf-8", "backslashreplace").decode()
+                values = (h, self._keys["shapes"], 0, reason, *[None] * 7)
+            out.append((*values, _crc(*values)))
         self._write("INSERT OR REPLACE INTO shapes VALUES (?,?,?,?,?,?,?,?,?,?,?,?)", out)
         for r in rows:
             self._rows[self._files[r["position"]]] = {
@@ -425,31 +562,54 @@ class Store:
         )
         self.order = rank
 
-    def _decode_shape(self, row, M, nbins):
-        h, _, ok, reason, height, width, mean, contour, counts, reflected, glob, crc = row
+    def _decode_shape(self, row, hashes):
+        """The shape of one stored row, every field checked."""
+        h = row[0]
+        what = f"the stored shape of image hash {str(h)[:12]}"
+        if h not in hashes or row[1] != self._keys["shapes"]:
+            raise self._bad(what, "hash", "not the key it was looked up by")
+        _, _, ok, reason, height, width, mean, contour, counts, reflected, glob = self._checked(
+            row, what
+        )
+        if ok not in (0, 1) or type(ok) is not int:
+            raise self._bad(what, "ok", f"{ok!r}, not 0 or 1")
         if not ok:
+            if type(reason) is not str:
+                raise self._bad(what, "reason", f"a {type(reason).__name__}, not text")
             return {"ok": False, "reason": reason}
-        sizes = (M * 16, M * nbins, M * nbins)
-        if _crc(contour, counts, reflected, glob) != crc or any(
-            len(b) != s for b, s in zip((contour, counts, reflected), sizes, strict=True)
-        ):
-            raise FormatError(
-                f"cache '{self.path}': the stored shape of image hash {h[:12]} is damaged "
-                "(checksum mismatch); delete the cache to rebuild"
-            )
-        return {
+        M, s = self.settings["M"], self.settings
+        nbins = s["n_dist"] * s["n_theta"]
+        for name, v in (("height", height), ("width", width)):
+            if type(v) is not int or v < 1:
+                raise self._bad(what, name, f"{v!r}, not a positive integer")
+        if not (_finite(mean) and mean > 0):
+            raise self._bad(what, "mean_distance", f"{mean!r}, not a finite positive number")
+        xy = self._array(contour, "<f8", what, "contour", size=2 * M, finite=True)
+        hist = [
+            self._array(blob, "u1", what, name, size=M * nbins).reshape(M, nbins)
+            for name, blob in (("counts", counts), ("reflected", reflected))
+        ]
+        for name, c in zip(("counts", "reflected"), hist, strict=True):
+            if c.max(initial=0) > M - 1 or (c.sum(axis=1) > M - 1).any():
+                raise self._bad(what, name, f"counts more than the M - 1 = {M - 1} other points")
+        g = self._array(glob, "<f8", what, "global", finite=True)
+        out = {
             "ok": True,
             "shape": (height, width),
             "mean_distance": mean,
-            "contour": np.frombuffer(contour, "<f8").reshape(M, 2).copy(),
-            "counts": np.frombuffer(counts, "u1").reshape(M, nbins),
-            "reflected": np.frombuffer(reflected, "u1").reshape(M, nbins),
-            "global": np.frombuffer(glob, "<f8").copy(),
+            "contour": xy.reshape(M, 2).copy(),
+            "counts": hist[0],
+            "reflected": hist[1],
+            "global": g.copy(),
         }
+        if self._global_length is None:
+            self._global_length = len(global_descriptor(self._descriptor(out)))
+        if len(g) != self._global_length:
+            raise self._bad(what, "global", f"{len(g)} numbers, not {self._global_length}")
+        return out
 
-    def descriptor(self, i):
-        """The descriptor of image i (a :class:`StoredDescriptor`), decoded from its counts."""
-        row, s = self._rows[self._hashes[i]], self.settings
+    def _descriptor(self, row):
+        s = self.settings
         return _decode(
             s["kind"],
             row["counts"],
@@ -458,6 +618,10 @@ class Store:
             row["mean_distance"],
             (s["n_dist"], s["n_theta"], s["log_base"]),
         )
+
+    def descriptor(self, i):
+        """The descriptor of image i (a :class:`StoredDescriptor`), decoded from its counts."""
+        return self._descriptor(self._rows[self._hashes[i]])
 
     def descriptors(self):
         """The descriptor of every image, in index order (decoded anew at each call)."""
@@ -480,12 +644,32 @@ class Store:
             return [(i, j) for x, i in enumerate(same) for j in same[x + 1 :]]
         return [(i, j) for i in self._where.get(a, []) for j in self._where.get(b, [])]
 
+    def _matches(self):
+        """{(a, b): (distance, (K, 2) int64 pairs)} of every stored match, every field checked."""
+        M = self.settings["M"]
+        out = {}
+        for row in self._read("SELECT * FROM matches WHERE params = ?", (self._keys["matches"],)):
+            a, b = row[0], row[1]
+            what = f"the stored match {str(a)[:12]}-{str(b)[:12]}"
+            _, _, params, dist, blob = self._checked(row, what)
+            if type(a) is not str or type(b) is not str or a > b:
+                raise self._bad(what, "a, b", "not two image hashes in order")
+            if params != self._keys["matches"]:
+                raise self._bad(what, "params", "not the key it was looked up by")
+            if not (_finite(dist) and dist >= 0):
+                raise self._bad(what, "distance", f"{dist!r}, not a finite number >= 0")
+            pairs = self._array(blob, "<u2", what, "pairs", step=2).reshape(-1, 2)
+            if pairs.size and pairs.max() >= M:
+                raise self._bad(what, "pairs", f"a point index {pairs.max()} >= M = {M}")
+            if (np.diff(pairs[:, 0].astype(np.int64)) <= 0).any():
+                raise self._bad(what, "pairs", "points on the first image out of order")
+            out[a, b] = (dist, pairs.astype(np.int64))
+        return out
+
     def match_distances(self):
         """{(i, j): distance} of every stored match of two images, i before j in :attr:`order`."""
         out = {}
-        for a, b, d in self._read(
-            "SELECT a, b, distance FROM matches WHERE params = ?", (self._keys["matches"],)
-        ):
+        for (a, b), (d, _) in self._matches().items():
             for pair in self._pairs_of(a, b):
                 out[pair] = d
         return out
@@ -495,8 +679,8 @@ class Store:
         out = []
         for i, j, dist, pairs in rows:
             blob = np.ascontiguousarray(pairs, "<u2").tobytes()
-            a, b = self._hashes[i], self._hashes[j]
-            out.append((a, b, self._keys["matches"], float(dist), blob, _crc(blob)))
+            values = (self._hashes[i], self._hashes[j], self._keys["matches"], float(dist), blob)
+            out.append((*values, _crc(*values)))
         self._write("INSERT OR REPLACE INTO matches VALUES (?,?,?,?,?,?)", out)
 
     def correspondences(self, pairs):
@@ -504,28 +688,30 @@ class Store:
 
         Either orientation may be asked for: a match kept the other way
         round is read from j to i.
+
+        Raises
+        ------
+        FormatError
+            A match asked for is damaged or missing (the graph it belongs to
+            was kept, its matches must be too).
         """
         pairs = [(int(i), int(j)) for i, j in pairs]
-        keys = {tuple(sorted((self._hashes[i], self._hashes[j]))) for i, j in pairs}
-        stored = {}
-        for a, b, blob, crc in self._read(
-            "SELECT a, b, pairs, crc FROM matches WHERE params = ?", (self._keys["matches"],)
-        ):
-            if (a, b) not in keys:
-                continue
-            if _crc(blob) != crc or len(blob) % 4:
-                raise FormatError(
-                    f"cache '{self.path}': the stored match {a[:12]}-{b[:12]} is damaged "
-                    "(checksum mismatch); delete the cache to rebuild"
-                )
-            stored[a, b] = np.frombuffer(blob, "<u2").reshape(-1, 2).astype(np.int64)
+        stored = self._matches()
         out = {}
         for i, j in pairs:
             a, b = self._hashes[i], self._hashes[j]
+            key = (min(a, b), max(a, b))
+            if key not in stored:
+                raise FormatError(
+                    f"cache '{self.path}': the stored match {key[0][:12]}-{key[1][:12]} is "
+                    "missing while a graph that needs it is kept: it is damaged; delete the "
+                    "cache to rebuild"
+                )
+            p = stored[key][1]
             if a <= b:
-                out[i, j] = np.ascontiguousarray(stored[a, b])
+                out[i, j] = np.ascontiguousarray(p)
             else:
-                p = stored[b, a][:, ::-1]
+                p = p[:, ::-1]
                 out[i, j] = np.ascontiguousarray(p[np.argsort(p[:, 0], kind="stable")])
         return out
 
@@ -546,32 +732,39 @@ class Store:
         """Keep a built graph: (E, 2) image indices, (E,) distances, the candidate pair count."""
         e = np.ascontiguousarray(edges, "<i4").tobytes()
         d = np.ascontiguousarray(distances, "<f8").tobytes()
+        values = (self._graph_key(k, candidates), int(pairs), e, d)
         try:
             self._write(
-                "INSERT OR REPLACE INTO graphs VALUES (?,?,?,?,?)",
-                [(self._graph_key(k, candidates), int(pairs), e, d, _crc(e, d))],
+                "INSERT OR REPLACE INTO graphs VALUES (?,?,?,?,?)", [(*values, _crc(*values))]
             )
-        except SketchSoupError:
-            pass  # not kept: the next build recomputes it from the stored matches
+        except SketchSoupError as exc:
+            if isinstance(exc, FormatError):
+                raise
+            # Not kept (read-only, locked, full): the next build recomputes it
+            # from the stored matches.
 
     def get_graph(self, k, candidates):
         """(pairs, edges, distances) of the graph kept for these images and settings, or None."""
-        try:
-            rows = self.db.execute(
-                "SELECT pairs, edges, distances, crc FROM graphs WHERE key = ?",
-                (self._graph_key(k, candidates),),
-            ).fetchall()
-        except sqlite3.OperationalError:
-            return None  # an old read-only cache without the table
+        key = self._graph_key(k, candidates)
+        rows = self._read("SELECT * FROM graphs WHERE key = ?", (key,))
         if not rows:
             return None
-        pairs, e, d, crc = rows[0]
-        if _crc(e, d) != crc or len(e) % 8 or len(e) // 8 != len(d) // 8:
-            raise FormatError(
-                f"cache '{self.path}': a stored graph is damaged (checksum mismatch); delete "
-                "the cache to rebuild"
-            )
-        return pairs, np.frombuffer(e, "<i4").reshape(-1, 2), np.frombuffer(d, "<f8")
+        what = "a stored graph"
+        found, pairs, e, d = self._checked(rows[0], what)
+        if found != key:
+            raise self._bad(what, "key", "not the key it was looked up by")
+        n = len(self)
+        if type(pairs) is not int or pairs < 0:
+            raise self._bad(what, "pairs", f"{pairs!r}, not a count")
+        edges = self._array(e, "<i4", what, "edges", step=2).reshape(-1, 2)
+        if edges.size and (edges.min() < 0 or edges.max() >= n):
+            raise self._bad(what, "edges", f"an image index outside 0..{n - 1}")
+        if (edges[:, 0] == edges[:, 1]).any() or len(edges) > pairs:
+            raise self._bad(what, "edges", "a loop, or more edges than candidate pairs")
+        distances = self._array(d, "<f8", what, "distances", size=len(edges), finite=True)
+        if (distances < 0).any():
+            raise self._bad(what, "distances", "a negative distance")
+        return pairs, edges, distances
 
     # -- triplet energies ---------------------------------------------------------------
 
@@ -581,7 +774,8 @@ class Store:
         for middle, neighbours, energies in rows:
             blob = np.ascontiguousarray(energies, "<f8").tobytes()
             names = ",".join(self._hashes[v] for v in neighbours)
-            out.append((self._hashes[middle], self._keys["energies"], names, blob, _crc(blob)))
+            values = (self._hashes[middle], self._keys["energies"], names, blob)
+            out.append((*values, _crc(*values)))
         self._write("INSERT OR REPLACE INTO energies VALUES (?,?,?,?,?)", out)
 
     def get_energies(self, neighbours):
@@ -593,25 +787,24 @@ class Store:
             {middle index: sequence of neighbour indices}.
         """
         stored = {}
-        for middle, names, blob, crc in self._read(
-            "SELECT middle, neighbours, energies, crc FROM energies WHERE params = ?",
-            (self._keys["energies"],),
-        ):
-            if _crc(blob) != crc or len(blob) % 8:
-                raise FormatError(
-                    f"cache '{self.path}': the stored triplet energies of {middle[:12]} are "
-                    "damaged (checksum mismatch); delete the cache to rebuild"
-                )
-            stored[middle] = (tuple(names.split(",")), np.frombuffer(blob, "<f8"))
+        key = self._keys["energies"]
+        for row in self._read("SELECT * FROM energies WHERE params = ?", (key,)):
+            what = f"the stored triplet energies of {str(row[0])[:12]}"
+            middle, params, names, blob = self._checked(row, what)
+            if type(middle) is not str or params != key:
+                raise self._bad(what, "middle", "not the key it was looked up by")
+            if type(names) is not str:
+                raise self._bad(what, "neighbours", f"a {type(names).__name__}, not text")
+            near = tuple(names.split(","))
+            d = len(near)
+            e = self._array(blob, "<f8", what, "energies", size=d * (d - 1) // 2, finite=True)
+            if (e < 0).any():
+                raise self._bad(what, "energies", "a negative energy")
+            stored[middle] = (near, e)
         out = {}
         for b, nbrs in neighbours.items():
             hit = stored.get(self._hashes[b])
-            d = len(nbrs)
-            if (
-                hit is not None
-                and hit[0] == tuple(self._hashes[v] for v in nbrs)
-                and len(hit[1]) == d * (d - 1) // 2
-            ):
+            if hit is not None and hit[0] == tuple(self._hashes[v] for v in nbrs):
                 out[b] = hit[1]
         return out
 
