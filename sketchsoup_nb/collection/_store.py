@@ -152,6 +152,10 @@ def _decode(kind, counts, reflected, contour, mean_distance, bins):
     )
 
 
+#: What SQLite raises on a damaged file: its own errors, and a UnicodeDecodeError
+#: when the message it makes of a damaged schema is not UTF-8.
+_DAMAGE = (sqlite3.DatabaseError, UnicodeDecodeError)
+
 #: Seconds to wait for another process's lock on the cache.
 LOCK_WAIT = 30.0
 
@@ -163,7 +167,7 @@ def _journal(db):
         # NORMAL is durable in WAL mode against a killed process; only a
         # power cut can lose the last transactions, never corrupt the file.
         db.execute("PRAGMA synchronous=NORMAL")
-    except sqlite3.DatabaseError:
+    except _DAMAGE:
         pass  # read-only, locked or damaged: the reads that follow say which
 
 
@@ -191,6 +195,8 @@ def _open_error(path, exc):
             return _lock_error(path)
         if "unable to open" in str(exc).lower():
             return InputError(f"cache '{path}' cannot be opened ({exc}): check its permissions")
+    if isinstance(exc, UnicodeDecodeError):
+        exc = "its schema is damaged: text that is not UTF-8"
     return FormatError(
         f"cache '{path}' is not a sketchsoup_nb collection cache or is damaged ({exc}); pass "
         "another cache= file (or delete it if it is an old cache of ours)"
@@ -326,18 +332,24 @@ class Store:
 
     def _connect(self):
         """The connection and the names of the tables, read before anything is changed."""
-        db = sqlite3.connect(self.path, timeout=LOCK_WAIT)
         try:
-            return db, {r[0] for r in db.execute("SELECT name FROM sqlite_master")}
+            return self._tables(sqlite3.connect(self.path, timeout=LOCK_WAIT))
         except sqlite3.OperationalError as exc:
-            db.close()
             if not (_is_read_only(exc) or "unable to open" in str(exc).lower()):
                 raise
-        # A write-ahead log that cannot be created next to a read-only file:
-        # read the file as it is (nothing can change it through us anyway).
+        # A write-ahead log that cannot be created beside a file we may not
+        # write: read the file as it is, taking no locks (immutable), as a
+        # cache nobody here can write is taken to be left alone.
         uri = self.path.resolve().as_uri() + "?mode=ro&immutable=1"
-        db = sqlite3.connect(uri, uri=True, timeout=LOCK_WAIT)
-        return db, {r[0] for r in db.execute("SELECT name FROM sqlite_master")}
+        return self._tables(sqlite3.connect(uri, uri=True, timeout=LOCK_WAIT))
+
+    @staticmethod
+    def _tables(db):
+        try:
+            return db, {r[0] for r in db.execute("SELECT name FROM sqlite_master")}
+        except BaseException:
+            db.close()
+            raise
 
     def _open(self, path):
         if path is None:
@@ -349,7 +361,7 @@ class Store:
         fresh = not self.path.exists() or self.path.stat().st_size == 0
         try:
             db, tables = self._connect()
-        except sqlite3.DatabaseError as exc:
+        except _DAMAGE as exc:
             raise _open_error(self.path, exc) from None
         try:
             if fresh or not tables:
@@ -361,7 +373,7 @@ class Store:
             self._check_format(db, tables)
             _journal(db)
             return db
-        except sqlite3.DatabaseError as exc:
+        except _DAMAGE as exc:
             db.close()
             raise _open_error(self.path, exc) from None
         except BaseException:
@@ -439,13 +451,15 @@ class Store:
                 f"could not write to cache '{self.path}': {exc}; what was written before is "
                 f"kept; {advice}"
             ) from None
-        except sqlite3.DatabaseError as exc:
+        except _DAMAGE as exc:
             raise self._damaged(exc) from None
 
     def _write(self, sql, rows):
         self._guarded(lambda: self.db.executemany(sql, rows))
 
     def _damaged(self, exc):
+        if isinstance(exc, UnicodeDecodeError):
+            exc = "text that is not UTF-8"
         return FormatError(f"cache '{self.path}' is damaged ({exc}); delete it to rebuild")
 
     def _read(self, sql, args=()):
@@ -455,7 +469,7 @@ class Store:
             if _is_locked(exc):
                 raise _lock_error(self.path) from None
             raise self._damaged(exc) from None
-        except sqlite3.DatabaseError as exc:
+        except _DAMAGE as exc:
             raise self._damaged(exc) from None
 
     def _bad(self, what, field, why):
