@@ -69,6 +69,13 @@ def _assert_same(got, intact):
         np.testing.assert_array_equal(p, intact["correspondences"][pair])
 
 
+class _Built(tuple):
+    """(folder, cache bytes, answers), shown short in a failing example's report."""
+
+    def __repr__(self):
+        return f"<the cache of {self[0]}>"
+
+
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     """Eight shapes, their cache (M = 40, k = 3, triplet energies) closed, and its answers."""
@@ -80,7 +87,7 @@ def built(tmp_path_factory):
     intact = _answers(folder, cache)
     assert not cache.with_name(cache.name + "-wal").exists()
     assert intact["computed"] == len(intact["distances"]) == 28
-    return folder, cache.read_bytes(), intact
+    return _Built((folder, cache.read_bytes(), intact))
 
 
 def _copy(built, tmp_path, name="c.sqlite"):
@@ -462,22 +469,69 @@ MUTATIONS = st.one_of(
     st.tuples(st.just("flip"), st.lists(st.integers(min_value=0), min_size=1, max_size=4)),
     st.tuples(st.just("truncate"), st.integers(min_value=0)),
     st.tuples(st.just("overwrite"), st.integers(min_value=0), st.binary(min_size=1, max_size=64)),
+    # One bit of one field of one row, wherever it is in the file's pages.
+    st.tuples(
+        st.just("cell"),
+        st.integers(0, 3),
+        st.integers(0, 99),
+        st.integers(0, 11),
+        st.integers(min_value=0),
+    ),
 )
 
 
-def _mutate(raw, mutation):
+def _flip_value(v, bit):
+    if isinstance(v, bytes):
+        if not v:
+            return b"\0"
+        raw = bytearray(v)
+        raw[bit // 8 % len(raw)] ^= 1 << (bit % 8)
+        return bytes(raw)
+    if isinstance(v, str):
+        at = bit // 7 % len(v)
+        return v[:at] + chr(ord(v[at]) ^ (1 << (bit % 7))) + v[at + 1 :]
+    if isinstance(v, float):
+        (bits,) = struct.unpack("<q", struct.pack("<d", v))
+        return struct.unpack("<d", struct.pack("<q", bits ^ (1 << (bit % 63))))[0]
+    if isinstance(v, int):
+        return v ^ (1 << (bit % 62))
+    return bit % 3  # NULL (a failed shape's empty field) becomes a number
+
+
+def _mutate_cell(path, table, row, column, bit):
+    """Flip one bit of one stored field, behind the cache's back (its CRC unchanged)."""
+    table = ("shapes", "matches", "energies", "graphs")[table]
+    with sqlite3.connect(path) as db:
+        names = [r[1] for r in db.execute(f"PRAGMA table_info({table})")]
+        rows = db.execute(f"SELECT rowid, * FROM {table} ORDER BY rowid").fetchall()
+        rowid, *values = rows[row % len(rows)]
+        name = names[column % len(names)]
+        new = _flip_value(values[column % len(names)], bit)
+        try:
+            db.execute(f'UPDATE {table} SET "{name}" = ? WHERE rowid = ?', (new, rowid))
+        except sqlite3.IntegrityError:
+            pass  # a key flipped onto another row's: SQLite refuses it, nothing changes
+    db.close()
+
+
+def _mutate(path, raw, mutation):
+    """Write ``raw`` to ``path`` damaged by ``mutation``."""
+    kind = mutation[0]
+    if kind == "cell":
+        path.write_bytes(raw)
+        _mutate_cell(path, *mutation[1:])
+        return
     raw = bytearray(raw)
-    kind, where = mutation[0], mutation[1]
     if kind == "flip":
-        for f in where:
+        for f in mutation[1]:
             bit = f % (8 * len(raw))
             raw[bit // 8] ^= 1 << (bit % 8)
     elif kind == "truncate":
-        del raw[where % len(raw) :]
+        del raw[mutation[1] % len(raw) :]
     else:
-        at = where % len(raw)
+        at = mutation[1] % len(raw)
         raw[at : at + len(mutation[2])] = mutation[2]
-    return bytes(raw)
+    path.write_bytes(bytes(raw))
 
 
 @pytest.fixture(scope="module")
@@ -496,7 +550,7 @@ def test_mutated_bytes_give_the_same_answers_or_a_format_error(built, scratch, m
     path = scratch / "mutated.sqlite"
     for p in (path, path.with_name(path.name + "-wal"), path.with_name(path.name + "-shm")):
         p.unlink(missing_ok=True)
-    path.write_bytes(_mutate(built[1], mutation))
+    _mutate(path, built[1], mutation)
     try:
         got = _answers(built[0], path)
     except FormatError as exc:
