@@ -2,17 +2,16 @@
 
 Every row is keyed by content hashes of the images and a digest of the
 parameters that produced it, so renaming a file costs nothing, changing its
-bytes invalidates its rows, and two parameter settings share one file. A damaged
-row is a :class:`~sketchsoup_nb.errors.FormatError`, never a silently wrong
-shape.
+bytes invalidates its rows, and two parameter settings share one file.
 Only the main process writes; workers return results, and each batch is one
 committed transaction, so a killed build loses at most the batch in flight.
 
 Every row carries a CRC-32 of all its columns, keys and numbers included, and
 every field is checked on read (types, ranges, lengths, finiteness), so a
 flipped bit or a crafted row is a :class:`~sketchsoup_nb.errors.FormatError`
-naming the file and the field. A foreign SQLite file is read, never changed;
-a read-only cache answers what it holds and refuses only new work.
+naming the file and the field, never a silently wrong shape. A foreign
+SQLite file is read, never changed; a read-only cache answers what it holds
+and refuses only new work.
 
 The store owns its keys and its encoding: it derives every parameter digest
 from the collection's settings, keeps histograms as uint8 counts and gives
@@ -83,7 +82,7 @@ CREATE TABLE IF NOT EXISTS graphs (
 
 
 def params_key(params):
-    """A short stable digest of a parameter dictionary (plus the format version)."""
+    """A short stable digest of a parameter dictionary (plus :data:`_DIGEST_VERSION`)."""
     text = json.dumps({"version": _DIGEST_VERSION, **params}, sort_keys=True)
     return hashlib.sha1(text.encode()).hexdigest()[:16]
 
@@ -443,8 +442,10 @@ class Store:
                     f"another process has held the cache for over {LOCK_WAIT:g} s; "
                     "wait for it to finish and run again"
                 )
-            elif "disk" in str(exc).lower() or "full" in str(exc).lower():
+            elif "full" in str(exc).lower():
                 advice = "free some space and run again to continue"
+            elif "i/o" in str(exc).lower():
+                advice = "check the disk and run again to continue"
             else:
                 raise self._damaged(exc) from None
             raise SketchSoupError(

@@ -28,6 +28,7 @@ from hypothesis import strategies as st
 import sketchsoup_nb
 from sketchsoup_nb.collection import Collection
 from sketchsoup_nb.collection import _store as store_module
+from sketchsoup_nb.collection._collection import collection_settings
 from sketchsoup_nb.datasets import synthetic_silhouettes
 from sketchsoup_nb.errors import FormatError, SketchSoupError
 
@@ -161,7 +162,7 @@ def test_a_meta_table_of_another_shape_is_refused_and_left_as_it_was(tmp_path):
     db.close()
     before = path.read_bytes()
     with pytest.raises(FormatError, match="table 'meta' has the columns") as info:
-        store_module.Store(path, _settings())
+        store_module.Store(path, collection_settings(M=M))
     assert str(path) in str(info.value)
     assert path.read_bytes() == before
     assert not path.with_name(path.name + "-wal").exists()
@@ -459,12 +460,6 @@ def test_a_cache_locked_by_a_writer_still_answers_and_says_locked_for_new_work(
 # -- 5. mutated bytes anywhere ---------------------------------------------------------
 
 
-def _settings():
-    from sketchsoup_nb.collection._collection import collection_settings
-
-    return collection_settings(M=M)
-
-
 MUTATIONS = st.one_of(
     st.tuples(st.just("flip"), st.lists(st.integers(min_value=0), min_size=1, max_size=4)),
     st.tuples(st.just("truncate"), st.integers(min_value=0)),
@@ -557,3 +552,16 @@ def test_mutated_bytes_give_the_same_answers_or_a_format_error(built, scratch, m
         assert str(path) in str(exc)
         return
     _assert_same(got, built[2])
+
+
+def test_a_full_disk_says_free_some_space_and_keeps_what_was_written(built, tmp_path):
+    path = _copy(built, tmp_path)
+    with Collection.from_folder(built[0], cache=path, n_jobs=1, M=M, occlusion=0.5) as coll:
+        pages = coll.store.db.execute("PRAGMA page_count").fetchone()[0]
+        coll.store.db.execute(f"PRAGMA max_page_count = {pages}")
+        with pytest.raises(SketchSoupError) as info:
+            coll.build_graph(k=K, n_jobs=1)
+    text = str(info.value)
+    assert not isinstance(info.value, FormatError)
+    assert str(path) in text and "free some space" in text and "read-only" not in text
+    _assert_same(_answers(built[0], path), built[2])
