@@ -124,7 +124,9 @@ _TABLES = _expected_columns()
 
 
 def _file_hash(path):
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    """SHA-256 of a file's bytes, read in blocks (a huge file costs no memory to hash)."""
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
 
 
 def _counts(histograms):
