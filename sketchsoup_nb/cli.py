@@ -314,6 +314,34 @@ def _sequence_outputs(args):
     )
 
 
+def _check_ids(args, **named):
+    """Refuse, before any image is read, ids that name no image file of the folder.
+
+    ``named`` maps an option's name (``--from``) to its id, its list of ids,
+    or None. The indexing that follows can take hours on a large folder.
+    """
+    import difflib
+
+    from . import io
+    from .errors import InputError
+
+    stems = sorted({p.stem for p in io.list_images(args.folder)})
+    known = set(stems)
+    for option, value in named.items():
+        for v in [value] if isinstance(value, str) else value or []:
+            if v in known:
+                continue
+            close = [s for s in stems if s.startswith(v)][:3] or difflib.get_close_matches(
+                v, stems, n=3
+            )
+            hint = (
+                f"; did you mean {' or '.join(repr(c) for c in close)}?"
+                if close
+                else f" (ids are file names without extension, e.g. {stems[0]!r})"
+            )
+            raise InputError(f"{option} {v!r} is not an image of '{args.folder}'{hint}")
+
+
 def _open_collection(args, bar):
     from .collection import Collection
 
@@ -346,7 +374,7 @@ def _write_sequence(coll, ids, args, what):
     io.save_image(args.sheet, sheet)
     print(
         f"{what} of {len(ids)} images (energy {coll.energy(ids):.4g}): {' '.join(ids)}\n"
-        f"wrote {out} and {args.sheet}"
+        f"wrote {out} and {args.sheet}; the cache is {args.cache}"
     )
 
 
@@ -385,6 +413,7 @@ def _ids_list(text, name):
 
 def cmd_path(args):
     _sequence_outputs(args)
+    _check_ids(args, **{"--from": args.source, "--to": args.target})
     with _progress("path", quiet=args.quiet) as bar:
         coll = _open_collection(args, bar)
         ids = coll.smooth_path(args.source, args.target, progress=bar)
@@ -395,10 +424,12 @@ def cmd_path(args):
 
 def cmd_anchors(args):
     _sequence_outputs(args)
+    anchors = _ids_list(args.anchors, "--anchors")
+    _check_ids(args, **{"--anchors": anchors, "--source": args.source, "--target": args.target})
     with _progress("anchors", quiet=args.quiet) as bar:
         coll = _open_collection(args, bar)
         ids = coll.smooth_tour(
-            _ids_list(args.anchors, "--anchors"),
+            anchors,
             source=args.source,
             target=args.target,
             progress=bar,
@@ -410,6 +441,7 @@ def cmd_anchors(args):
 
 def cmd_explore(args):
     _sequence_outputs(args)
+    _check_ids(args, **{"--start": args.start})
     with _progress("explore", quiet=args.quiet) as bar:
         coll = _open_collection(args, bar)
         ids = coll.explore(args.start, args.length, args.beam, progress=bar)
@@ -437,16 +469,16 @@ def cmd_morph(args):
         (args.out, "--out", io.ANIMATION_EXTENSIONS),
         (args.figure, "--figure", io.IMAGE_EXTENSIONS),
     )
+    via = _ids_list(args.via, "--via") if args.via else None
+    _check_ids(args, **{"--from": args.source, "--to": args.target, "--via": via})
+    textures = _textures(args.textures)
     with _progress("morph", quiet=args.quiet) as bar:
         coll = _open_collection(args, bar)
-        if args.via:
-            ids = coll.smooth_tour(
-                _ids_list(args.via, "--via"), source=args.source, target=args.target, progress=bar
-            )
+        if via:
+            ids = coll.smooth_tour(via, source=args.source, target=args.target, progress=bar)
         else:
             ids = coll.smooth_path(args.source, args.target, progress=bar)
         seq = coll.sequence(ids, progress=bar)
-        textures = _textures(args.textures)
         frames = seq.iter_frames(args.steps, textures=textures)
         count = io.save_animation(frames, args.out, args.fps, progress=bar)
     if args.figure:
@@ -463,6 +495,7 @@ def cmd_flipbook(args):
     from . import io
 
     _collection_outputs(args, (args.out, "--out", io.ANIMATION_EXTENSIONS))
+    _check_ids(args, **{"--start": args.start})
     with _progress("flipbook", quiet=args.quiet) as bar:
         coll = _open_collection(args, bar)
         ids = coll.explore(args.start, args.length, args.beam, progress=bar)
@@ -878,7 +911,8 @@ def build_parser():
         p.add_argument(
             "--cache",
             default="sketchsoup-collection.sqlite",
-            help="SQLite cache (keyed by image content, so one file can serve many folders)",
+            help="SQLite cache, keyed by image content so one file can serve many folders "
+            "(default: %(default)s in the current folder)",
         )
         p.add_argument("--k", type=int, default=10, help="nearest neighbours per image")
         p.add_argument("--scheduler", help="a Dask scheduler address, tcp://host:port")
@@ -889,9 +923,16 @@ def build_parser():
             )
         if ids_default:
             p.add_argument(
-                "--ids", default=f"{ids_default}.txt", help="ids out: .txt one per line, or .json"
+                "--ids",
+                default=f"{ids_default}.txt",
+                help="ids out: .txt one per line, or .json (default: %(default)s in the current "
+                "folder)",
             )
-            p.add_argument("--sheet", default=f"{ids_default}.png", help="contact sheet PNG")
+            p.add_argument(
+                "--sheet",
+                default=f"{ids_default}.png",
+                help="contact sheet PNG (default: %(default)s in the current folder)",
+            )
 
     p = sub.add_parser("index", help="compute descriptors, the graph and its triplet energies")
     collection_args(p, None)

@@ -174,3 +174,27 @@ def test_a_file_name_that_is_not_utf8_goes_through_path_and_explore(tmp_path, ca
     explore = ["explore", str(tmp_path / "fish"), *common, "--start", name, "--length", "4"]
     assert main([*explore, "--ids", str(out), "--sheet", str(tmp_path / "e.png")]) == 0
     assert json.loads(out.read_text())["ids"][0] == name
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["path", "--from", "fish_000", "--to", "{0}"],
+        ["anchors", "--anchors", "{0},nope"],
+        ["explore", "--start", "nope"],
+        ["morph", "--from", "{0}", "--to", "nope", "--out", "m.gif"],
+        ["flipbook", "--start", "nope", "--out", "f.gif"],
+    ],
+)
+def test_unknown_ids_are_refused_before_any_image_is_read(fish, tmp_path, capsys, command):
+    # Issue 17, item 6: they were reported after the whole folder was indexed.
+    where, data = fish
+    cache = tmp_path / "never.sqlite"
+    args = [a.format(data.names[0]) for a in command]
+    args = [str(tmp_path / a) if a.endswith(".gif") else a for a in args]
+    rc = main([args[0], str(where / "fish"), "--cache", str(cache), "--quiet", *args[1:]])
+    err = capsys.readouterr().err
+    assert rc == 2 and "is not an image of" in err and len(err.strip().splitlines()) == 1
+    assert not cache.exists()  # nothing was indexed
+    if "fish_000" in args:
+        assert "did you mean" in err and "fish_0000" in err
