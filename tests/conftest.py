@@ -5,8 +5,12 @@ from pathlib import Path
 
 import pytest
 
-#: ../shared/data beside the project's root (see ../shared/data/README.md).
-SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+#: Real images by other people: ../shared/data beside the project's clone (see
+#: ../shared/data/README.md there), or the folder SKETCHSOUP_SHARED_DATA names.
+SHARED_DATA = Path(
+    os.environ.get("SKETCHSOUP_SHARED_DATA")
+    or Path(__file__).resolve().parents[1].parent / "shared" / "data"
+)
 
 
 def require_shared():
@@ -15,15 +19,18 @@ def require_shared():
 
 
 def shared_path(*parts):
-    """Return a path under ../shared/data, or skip (fail under CI) when absent."""
+    """Return a path under the real data folder, or skip (fail under CI) when absent."""
     path = SHARED_DATA.joinpath(*parts)
     if not path.exists():
         reason = (
-            f"real data '{path}' is absent (it lives only beside the project's clone, "
-            "see ../shared/data/README.md)"
+            f"needs the real dataset '{'/'.join(parts)}' (images by other people, not shipped "
+            "with sketchsoup_nb; the same code is tested on generated data). The developers "
+            "keep such data in shared/data beside their clone; to run this test, point "
+            "SKETCHSOUP_SHARED_DATA at a folder holding it (README.md, 'Real datasets' and "
+            "'Tests and benchmarks')"
         )
         if require_shared():
-            pytest.fail(reason + " but SKETCHSOUP_REQUIRE_SHARED=1 requires it")
+            pytest.fail(f"{reason}, but SKETCHSOUP_REQUIRE_SHARED=1 requires it ({path})")
         pytest.skip(reason)
     return path
 
