@@ -11,7 +11,7 @@ depends on which module produced it.
 import cv2
 import numpy as np
 
-__all__ = ["UINT8_MAX", "drawable_text", "levels_to_uint8", "put_text", "to_uint8"]
+__all__ = ["UINT8_MAX", "drawable_text", "fit_text", "levels_to_uint8", "put_text", "to_uint8"]
 
 #: The 8-bit value of white paper (float intensity 1.0).
 UINT8_MAX = 255
@@ -77,3 +77,31 @@ def put_text(image, text, org, scale, colour, thickness=1):
         thickness,
         cv2.LINE_AA,
     )
+
+
+#: The smallest font scale a caption is shrunk to before it is cut (about 7 px high).
+MIN_TEXT_SCALE = 0.3
+
+
+def fit_text(text, width, scale):
+    """A caption and font scale that fit ``width`` pixels: shrunk first, cut last.
+
+    The text keeps ``scale`` when it fits; otherwise the scale shrinks to fit,
+    down to :data:`MIN_TEXT_SCALE`, and only a caption still too wide is cut,
+    its end replaced by ``~``. So "aligned: fish_0023" stays whole under a
+    thumbnail instead of becoming "aligned: fish_0".
+    """
+    text = drawable_text(text)
+
+    def wide(t, s):
+        return cv2.getTextSize(t, cv2.FONT_HERSHEY_SIMPLEX, s, 1)[0][0]
+
+    w = wide(text, scale)
+    if w <= width:
+        return text, scale
+    scale = max(MIN_TEXT_SCALE, scale * width / w)
+    while scale > MIN_TEXT_SCALE and wide(text, scale) > width:
+        scale = max(MIN_TEXT_SCALE, scale * 0.95)  # the font's width is not quite linear
+    while len(text) > 1 and wide(text, scale) > width:
+        text = text[:-2] + "~"
+    return text, scale

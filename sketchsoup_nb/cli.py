@@ -610,11 +610,35 @@ def _demo_registration(out, ctx):
         )
     )
     err, ident = data.registration_error(space), data.registration_error()
+    near, near_ident = _neighbour_errors(data, space)
     ctx["notes"].append(
-        f"Registration of {n} mug views: median error at ground-truth points {err:.1f} px "
-        f"(no registration: {ident:.1f} px)."
+        f"Registration of {n} mug views, drawn from a turntable arc of 65 to 85 degrees (about "
+        f"{80 / (n - 1):.0f} degrees between neighbours, up to 85 between the ends): median "
+        f"error at the ground-truth points over every pair {err:.1f} px (no registration: "
+        f"{ident:.1f} px); between neighbouring views {near:.1f} px (no registration: "
+        f"{near_ident:.1f} px). A 2D warp cannot undo a 3D turn: points that move by parallax, "
+        "or are hidden in one view, keep much of their error, the more the further apart the "
+        "views."
     )
     return figures
+
+
+def _neighbour_errors(data, space):
+    """Median end-point error, registered and not, over the pairs of neighbouring views."""
+    import numpy as np
+
+    from .datasets import endpoint_error
+
+    shape = data.images[0].shape
+    still = np.zeros(shape + (2,), np.float32)
+    pairs = [(i, j) for i in range(space.n) for j in (i - 1, i + 1) if 0 <= j < space.n]
+    found, none = [], []
+    for i, j in pairs:
+        c = data.correspondences(i, j)
+        if len(c):
+            found.append(endpoint_error(space.warp_field(i, j), c[:, :2], c[:, 2:]))
+            none.append(endpoint_error(still, c[:, :2], c[:, 2:]))
+    return float(np.median(found)), float(np.median(none))
 
 
 #: The media the demo's media sheet shows, one row each (issue 14).

@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 
 from . import _validate
-from ._images import UINT8_MAX, put_text, to_uint8
+from ._images import UINT8_MAX, fit_text, put_text, to_uint8
 from ._progress import Progress
 from ._validate import check_array_image, check_choice, check_finite, check_int, check_number
 from .errors import FormatError, InputError
@@ -857,14 +857,15 @@ def contact_sheet(images, *, columns=None, labels=None, cell=None, gap=4, backgr
         x = gap + c * (cell + gap) + (cell - f.shape[1]) // 2
         sheet[y : y + f.shape[0], x : x + f.shape[1]] = f
         if labels:
+            text, scale = fit_text(labels[k], cell - 4, SHEET_FONT_SCALE)
             put_text(
                 sheet,
-                str(labels[k])[: max(4, cell // 8)],
+                text,
                 (
                     gap + c * (cell + gap) + 2,
                     gap + r * (cell + label_h + gap) + cell + SHEET_LABEL_BASELINE,
                 ),
-                SHEET_FONT_SCALE,
+                scale,
                 SHEET_TEXT_COLOUR,
             )
     return sheet

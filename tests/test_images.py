@@ -5,7 +5,14 @@ import numpy as np
 import pytest
 
 from sketchsoup_nb import io
-from sketchsoup_nb._images import drawable_text, levels_to_uint8, put_text, to_uint8
+from sketchsoup_nb._images import (
+    MIN_TEXT_SCALE,
+    drawable_text,
+    fit_text,
+    levels_to_uint8,
+    put_text,
+    to_uint8,
+)
 from sketchsoup_nb.widgets import to_png
 
 
@@ -42,3 +49,16 @@ def test_any_caption_can_be_drawn():
     put_text(img, "fish_\udcff\udcfe é", (2, 15), 0.4, (0, 0, 0))
     assert (img < 128).any()
     assert drawable_text("fish_\udcff é") == "fish_? ?"
+
+
+def test_a_caption_is_shrunk_to_fit_before_it_is_cut():
+    # Issue 17, item 7: "aligned: fish_0023" was cut to "aligned: fish_0" under a thumbnail.
+    def wide(text, scale):
+        return cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)[0][0]
+
+    assert fit_text("a", 92, 0.4) == ("a", 0.4)
+    text, scale = fit_text("aligned: fish_0023", 92, 0.4)
+    assert text == "aligned: fish_0023" and MIN_TEXT_SCALE <= scale < 0.4
+    assert wide(text, scale) <= 92
+    text, scale = fit_text("colour: fish_0001_with_a_very_long_name", 92, 0.4)
+    assert scale == MIN_TEXT_SCALE and text.endswith("~") and wide(text, scale) <= 92

@@ -127,7 +127,16 @@ def embedding_picture(space, *, size=720, thumb=None, marker=None):
         region = canvas[y0 : y0 + thumb, x0 : x0 + thumb]
         np.minimum(region, t, out=region)
         cv2.rectangle(canvas, (x0, y0), (x0 + thumb - 1, y0 + thumb - 1), (200, 200, 200), 1)
-        put_text(canvas, str(i), (x0 + 3, y0 + 14), 0.45, (200, 60, 40))
+        # The number grows with the thumbnail: about a sixth of its side.
+        digits = max(0.45, thumb / 170)
+        put_text(
+            canvas,
+            str(i),
+            (x0 + 3, y0 + 3 + int(24 * digits)),
+            digits,
+            (200, 60, 40),
+            1 + (thumb > 90),
+        )
     if marker is not None:
         m = np.asarray(marker, np.float64) * scale + offset
         cv2.circle(canvas, (int(m[0]), int(m[1])), 7, (220, 40, 40), 2, cv2.LINE_AA)

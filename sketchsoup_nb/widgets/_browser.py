@@ -306,7 +306,7 @@ class CollectionBrowser(widgets.VBox):
         self._bar.layout.visibility = "hidden"
         self.player = MorphPlayer(self.sequence, steps=steps, textures=textures)
         self._player_box.children = (self.player,)
-        self._status.value = f"morph through {len(self.ids)} images"
+        self._status.value = "the morph is ready below: play it, or export it as GIF or MP4"
         self._changed()
         return self.player
 

@@ -230,6 +230,10 @@ class EmbeddingExplorer(widgets.VBox):
         png = self.space.render_png(weights, k=self.k, mode=self.mode, source=source)
         self._frame.value = png
         self.last_xy = None if xy is None else np.array(xy, np.float64)
+        if xy is not None:
+            # The marker follows the frame shown: where the pointer was when it was drawn.
+            self.marker_xy = self.last_xy
+            self._draw_picture()
         self.last_weights = np.asarray(weights, np.float64)
         self.frames_rendered += 1
         for cb in self._callbacks:

@@ -25,7 +25,7 @@ import html
 import cv2
 import numpy as np
 
-from .._images import UINT8_MAX, put_text, to_uint8
+from .._images import UINT8_MAX, fit_text, put_text, to_uint8
 from .._validate import check_int, check_number
 from ..errors import InputError, SketchSoupError
 
@@ -337,9 +337,8 @@ GRID_GAP = 6
 GRID_LABEL = 14
 #: Thickness (OpenCV's) of the coloured outline drawn just outside a grid cell.
 GRID_OUTLINE = 3
-#: Caption font scale (OpenCV's Hershey simplex), colour (RGB), and the width
-#: of one character at that scale in pixels (how many fit under a cell).
-GRID_FONT_SCALE, GRID_TEXT_COLOUR, GRID_CHAR_WIDTH = 0.35, (40, 40, 40), 7
+#: Caption font scale (OpenCV's Hershey simplex; shrunk to fit a cell) and colour (RGB).
+GRID_FONT_SCALE, GRID_TEXT_COLOUR = 0.35, (40, 40, 40)
 
 
 def grid_size(*, columns, rows, cell, gap=GRID_GAP, label=GRID_LABEL):
@@ -403,7 +402,6 @@ def grid_picture(thumbs, labels, *, columns, rows, cell, outlines=None):
     w, h = grid_size(columns=columns, rows=rows, cell=cell)
     pic = np.full((h, w, 3), UINT8_MAX, np.uint8)
     outlines = [None] * len(thumbs) if outlines is None else outlines
-    width = cell // GRID_CHAR_WIDTH
     for k, (thumb, text, colour) in enumerate(zip(thumbs, labels, outlines, strict=True)):
         r, c = divmod(k, columns)
         x, y = GRID_GAP + c * (cell + GRID_GAP), GRID_GAP + r * (cell + GRID_LABEL + GRID_GAP)
@@ -413,10 +411,8 @@ def grid_picture(thumbs, labels, *, columns, rows, cell, outlines=None):
             # its corners' lines: here 1 to 5 px outside the cell, framing the
             # thumbnail without covering it.
             cv2.rectangle(pic, (x - 3, y - 3), (x + cell + 2, y + cell + 2), colour, GRID_OUTLINE)
-        text = str(text)
-        if len(text) > width:
-            text = text[: width - 1] + "~"
-        put_text(pic, text, (x, y + cell + GRID_LABEL - 3), GRID_FONT_SCALE, GRID_TEXT_COLOUR)
+        text, scale = fit_text(text, cell, GRID_FONT_SCALE)
+        put_text(pic, text, (x, y + cell + GRID_LABEL - 3), scale, GRID_TEXT_COLOUR)
     return pic
 
 

@@ -43,6 +43,20 @@ def test_pointer_renders_the_sketch_under_it(small_space):
     assert np.allclose(ex.last_weights, space.weights_at(xy))
 
 
+def test_the_design_space_marks_where_the_pointer_is(small_space):
+    # Issue 17, item 7: the marker was drawn only on mouseup, never while moving.
+    ex = EmbeddingExplorer(small_space, size=300, background=False)
+    plain = embedding_picture(small_space, size=300)[0].astype(int)
+    for px, py in ((120, 170), (190, 110)):
+        ex.handle_event({"type": "mousemove", "relativeX": px, "relativeY": py})
+        assert np.allclose(ex.marker_xy, ex.pointer_xy)
+        pic = decode(ex._picture.value)[:, :, ::-1].astype(int)  # RGB
+        ys, xs = np.nonzero(np.abs(pic - plain).sum(2) > 60)
+        # What the marker adds is a ring of radius 7 centred on the pointer.
+        assert len(xs) > 20 and abs(xs.mean() - px) < 2 and abs(ys.mean() - py) < 2
+        assert np.hypot(xs - px, ys - py).max() < 11
+
+
 def test_k_mode_and_source_rerender(small_space):
     space = small_space
     ex = EmbeddingExplorer(space, size=300, background=False)
