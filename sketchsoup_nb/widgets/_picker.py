@@ -50,6 +50,12 @@ class CorrespondencePicker(widgets.VBox):
     reverts the last change. A few such correspondences per pair guide the
     automatic registration where it would go wrong (section 3.5).
 
+    Undo and delete act on the pair shown only: each pair keeps its own
+    history, so undo never changes a pair you cannot see (a load is undone
+    pair by pair, as each is shown). Showing another sketch beside the
+    representative cancels a point still waiting for its partner, and the
+    selection.
+
     Parameters
     ----------
     sketches : folder, list of paths or list of arrays
@@ -74,7 +80,8 @@ class CorrespondencePicker(widgets.VBox):
         ``{(i, j): [(x_i, y_i, x_j, y_j), ...]}`` with ``i < j``, in image
         pixels, as :func:`sketchsoup_nb.register` takes it.
     pending : tuple or None
-        ``(sketch, x, y)`` of a point waiting for its partner.
+        ``(sketch, x, y)`` of a point waiting for its partner, always on one
+        of the two sketches shown.
 
     Examples
     --------
@@ -107,7 +114,8 @@ class CorrespondencePicker(widgets.VBox):
         self.radius = check_int(radius, "radius", low=1, high=100)
         self._points = {}
         self.pending = None
-        self._history = []
+        # Per pair: what to go back to, (rows, pending, selected), last on top.
+        self._history = {}
         self._drag = None
         self._press = None
         self._callbacks = []
@@ -164,7 +172,7 @@ class CorrespondencePicker(widgets.VBox):
         widgets.link((self._dropdown, "value"), (self, "other"))
         widgets.link((self._zoom, "value"), (self, "zoom"))
         self._delete.on_click(lambda _b: self._report(self.remove_selected))
-        self._undo.on_click(lambda _b: self._report(self.undo))
+        self._undo.on_click(lambda _b: self._report(self._undo_clicked))
         self._save.on_click(lambda _b: self._report(self.save, self._path.value))
         self._load.on_click(lambda _b: self._report(self.load, self._path.value))
         self.observe(self._on_view_change, names=["other", "zoom", "selected"])
@@ -274,7 +282,9 @@ class CorrespondencePicker(widgets.VBox):
         return index % len(rows)
 
     def _snapshot(self):
-        self._history.append((copy.deepcopy(self._points), self.pending, self.selected))
+        """Remember the pair shown as it is now, for :meth:`undo`."""
+        rows = copy.deepcopy(self._points.get(self.pair, []))
+        self._history.setdefault(self.pair, []).append((rows, self.pending, self.selected))
 
     def _changed(self):
         self._redraw()
@@ -365,7 +375,7 @@ class CorrespondencePicker(widgets.VBox):
         self._changed()
 
     def remove_selected(self):
-        """Delete the selected correspondence, or the waiting point when there is one."""
+        """Delete the selected correspondence of the pair shown, or the waiting point."""
         if self.pending is not None:
             self._snapshot()
             self.pending = None
@@ -376,14 +386,35 @@ class CorrespondencePicker(widgets.VBox):
             raise InputError("nothing is selected: click a point first")
 
     def undo(self):
-        """Revert the last change; return False when there is nothing to undo."""
-        if not self._history:
+        """Revert the last change of the pair shown; False when it has nothing to undo.
+
+        Other pairs keep their points whatever was done to them last. A step
+        that changes nothing any more (a waiting point that a switch of the
+        sketch beside already cancelled) is passed over.
+        """
+        stack = self._history.get(self.pair, [])
+        now = (self._points.get(self.pair, []), self.pending)
+        while stack:
+            rows, pending, selected = stack.pop()
+            if (rows, pending) != now:
+                break
+        else:
             return False
-        self._points, self.pending, selected = self._history.pop()
+        if rows:
+            self._points[self.pair] = rows
+        else:
+            self._points.pop(self.pair, None)
+        self.pending = pending
         self._drag = None
+        self._press = None
         self.set_trait("selected", selected)
         self._changed()
         return True
+
+    def _undo_clicked(self):
+        if not self.undo():
+            i, j = self.pair
+            self._status.value = f"nothing to undo on sketches {i} and {j}"
 
     def point_at(self, sketch, x, y):
         """Index of the correspondence whose end on ``sketch`` is under ``(x, y)``, or None."""
@@ -397,7 +428,11 @@ class CorrespondencePicker(widgets.VBox):
         return best
 
     def set_correspondences(self, correspondences, *, undoable=True):
-        """Replace every correspondence (a dict like :attr:`correspondences`, or a JSON path)."""
+        """Replace every correspondence (a dict like :attr:`correspondences`, or a JSON path).
+
+        With ``undoable``, each pair it changes can be taken back by
+        :meth:`undo` while that pair is shown.
+        """
         from ..sketch import check_correspondences
 
         checked = check_correspondences(correspondences, len(self.sketches), self.shape)
@@ -408,7 +443,12 @@ class CorrespondencePicker(widgets.VBox):
                 row = [xi, yi, xj, yj] if i < j else [xj, yj, xi, yi]
                 points.setdefault(key, []).append(row)
         if undoable:
-            self._snapshot()
+            for key in set(self._points) | set(points):
+                old = self._points.get(key, [])
+                if old != points.get(key, []):
+                    shown = key == self.pair
+                    entry = (copy.deepcopy(old), self.pending if shown else None, -1)
+                    self._history.setdefault(key, []).append(entry)
         self._points = points
         self.pending = None
         self.set_trait("selected", -1)
@@ -430,8 +470,11 @@ class CorrespondencePicker(widgets.VBox):
 
     def _on_view_change(self, change):
         if change["name"] == "other":
+            # The waiting point's partner, a press and a drag belong to the pair
+            # that was shown; the selection indexes its rows.
             self.pending = None
             self._drag = None
+            self._press = None
             self.set_trait("selected", -1)
         self._redraw()
 

@@ -119,6 +119,99 @@ def test_switching_the_other_sketch_keeps_each_pairs_points(picker):
     }
 
 
+def _four_on_pair_0_3(mug):
+    p = CorrespondencePicker(mug.images, representative=0, other=3)
+    for k in range(4):
+        p.add_point(0, 10 + k, 20)
+        p.add_point(3, 30 + k, 40)
+    return p
+
+
+def test_undo_never_changes_a_pair_that_is_not_shown(mug):
+    # Issue 17, item 3: point 4 on (0, 3), partner switched to sketch 1, undo
+    # removed point 4's partner on sketch 3 and left a ring on sketch 0 asking
+    # for "its partner on sketch 1".
+    p = _four_on_pair_0_3(mug)
+    before = p.correspondences
+    p.other = 1
+    assert not p.undo()
+    assert p.correspondences == before
+    assert p.pending is None and p.marks(0) == [] and p.marks(1) == []
+    assert "now click its partner" not in p._status.value
+    # (0, 1)'s own history is undone there, and only there.
+    p.add_point(1, 5, 6)
+    p.add_point(0, 7, 8)
+    assert p.undo() and p.pending == (1, 5.0, 6.0)
+    assert p.undo() and p.pending is None
+    assert not p.undo()
+    assert p.correspondences == before
+    # Back on (0, 3), undo takes back point 4's partner on sketch 3, with the
+    # ring of its first point on sketch 0, both in sight.
+    p.other = 3
+    assert p.undo()
+    assert p.points == before[(0, 3)][:3] and p.pending == (0, 13.0, 20.0)
+    assert [m[4] for m in p.marks(0)] == ["point"] * 3 + ["pending"]
+    assert "partner on sketch 3" in p._status.value
+
+
+def test_the_undo_button_says_when_the_pair_shown_has_nothing_to_undo(mug):
+    p = _four_on_pair_0_3(mug)
+    p.other = 2
+    p._undo.click()
+    assert p._status.value == "nothing to undo on sketches 0 and 2"
+    assert len(p.correspondences[(0, 3)]) == 4
+
+
+def test_a_switch_cancels_the_waiting_point(mug):
+    p = _four_on_pair_0_3(mug)
+    p.add_point(0, 50, 60)
+    assert p.pending == (0, 50.0, 60.0)
+    p.other = 1
+    assert p.pending is None and p.marks(0) == []
+    # The next click starts a correspondence of the pair shown, not one with
+    # the cancelled point.
+    assert p.add_point(1, 9, 9) is None and p.pending == (1, 9.0, 9.0)
+    p.other = 3
+    assert p.pending is None
+    # The cancelled click's step is gone from (0, 3)'s history: undo takes
+    # back the last correspondence there, not an invisible ring.
+    assert p.undo() and p.pending == (0, 13.0, 20.0)
+    # A press on one pair does not become a point after the switch.
+    ev = {"boundingRectWidth": 128, "boundingRectHeight": 128, "relativeX": 3, "relativeY": 3}
+    p.handle_event(0, {**ev, "type": "mousedown"})
+    p.other = 2
+    p.handle_event(0, {**ev, "type": "mouseup"})
+    assert p.pending is None and p.correspondences == {(0, 3): p.correspondences[(0, 3)]}
+
+
+def test_delete_acts_on_the_selection_of_the_pair_shown(mug):
+    p = _four_on_pair_0_3(mug)
+    assert p.selected == 3
+    p.other = 1
+    assert p.selected == -1
+    with pytest.raises(InputError, match="nothing is selected"):
+        p.remove_selected()
+    p.add_point(0, 1, 1)
+    p.add_point(1, 2, 2)
+    p.add_point(0, 3, 3)
+    p.add_point(1, 4, 4)
+    p.remove_selected()  # the second of (0, 1), selected by its last click
+    assert p.correspondences[(0, 1)] == [(1.0, 1.0, 2.0, 2.0)]
+    assert len(p.correspondences[(0, 3)]) == 4
+    # An undo restores a selection of its own pair only.
+    assert p.undo() and p.selected == 1
+    p.other = 3
+    p.move_point(3, 1, 60, 60)
+    p.other = 1
+    # Undo on (0, 1) takes back its last step (the second correspondence's
+    # partner), not the move on (0, 3) nor its selection.
+    assert p.selected == -1 and p.undo()
+    assert p.selected == -1 and p.pending == (0, 3.0, 3.0)
+    p.remove_selected()  # deletes the waiting point, which is in sight
+    assert p.pending is None and p.correspondences[(0, 1)] == [(1.0, 1.0, 2.0, 2.0)]
+    assert p.correspondences[(0, 3)][1] == (11.0, 20.0, 60.0, 60.0)
+
+
 def test_json_round_trip_exact(picker, mug, tmp_path):
     picker.add_point(0, 10.25, 20.5)
     picker.add_point(2, 12.75, 21.0)
@@ -139,6 +232,11 @@ def test_json_round_trip_exact(picker, mug, tmp_path):
     other = CorrespondencePicker(mug.images)
     other.load(path)
     assert other.correspondences == picker.correspondences
+    # A load is undone pair by pair, each while it is shown; (0, 1) had none.
+    assert not other.undo()
+    other.other = 2
+    assert other.undo() and other.correspondences == {(0, 3): [(0.0, 0.0, 127.5, -0.5)]}
+    other.other = 3
     assert other.undo() and other.correspondences == {}
     # What the picker writes is what register takes.
     assert CorrespondencePicker(mug.images, correspondences=path).correspondences == (
