@@ -1,4 +1,4 @@
-"""Serve a notebook with Voila on 127.0.0.1 and drive it with Debian's chromium.
+"""Serve a notebook with Voila or JupyterLab on 127.0.0.1; drive it with Debian's chromium.
 
 Shared by the browser tests and ``benchmarks/explorer_fps.py``. Nothing here
 is a pytest fixture, so the benchmark can use it as a plain script.
@@ -139,6 +139,102 @@ class VoilaServer:
     def __exit__(self, *exc):
         self.close()
         return False
+
+
+def missing_lab_tools():
+    """What a JupyterLab browser test needs beyond :func:`missing_tools`."""
+    if importlib.util.find_spec("jupyterlab") is None:
+        return ["jupyterlab (pip install jupyterlab)"]
+    return []
+
+
+class LabServer:
+    """``jupyter lab --allow-root --no-browser`` on a free port of 127.0.0.1.
+
+    It serves the folder ``root`` with no token or password (only this
+    machine can reach it), keeps its settings, workspaces and notebook
+    signatures in ``root/.lab`` (never the user's), and fetches no news.
+    :meth:`trust` marks a notebook as trusted, as a user who ran it would
+    have it (JupyterLab renders no widget of an untrusted one).
+    :meth:`url` is the address that opens a notebook. Use as a context
+    manager, or call :meth:`close`.
+    """
+
+    def __init__(self, root, *, timeout=120.0):
+        root = Path(root)
+        self.port = free_port()
+        self.base = f"http://127.0.0.1:{self.port}/"
+        self.log_path = root / "lab.log"
+        self._log = open(self.log_path, "w")  # noqa: SIM115 (closed in close())
+        lab = root / ".lab"
+        self.signatures = lab / "nbsignatures.db"
+        news = lab / "settings" / "@jupyterlab" / "apputils-extension"
+        news.mkdir(parents=True, exist_ok=True)
+        (news / "notification.jupyterlab-settings").write_text(
+            json.dumps({"fetchNews": "false", "checkForUpdates": False})
+        )
+        env = {
+            **os.environ,
+            "PYTHONUNBUFFERED": "1",
+            "MPLBACKEND": "Agg",
+            "JUPYTERLAB_SETTINGS_DIR": str(lab / "settings"),
+            "JUPYTERLAB_WORKSPACES_DIR": str(lab / "workspaces"),
+        }
+        self.process = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "jupyterlab",
+                "--allow-root",
+                "--no-browser",
+                "--ServerApp.ip=127.0.0.1",
+                f"--ServerApp.port={self.port}",
+                "--ServerApp.port_retries=0",
+                "--IdentityProvider.token=",
+                "--ServerApp.password=",
+                f"--ServerApp.root_dir={root}",
+                "--LabApp.news_url=None",
+                "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate",
+                f"--NotebookNotary.db_file={self.signatures}",
+            ],
+            cwd=root,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            env=env,
+        )
+        deadline = time.monotonic() + timeout
+        while True:
+            if self.process.poll() is not None:
+                self.close()
+                raise RuntimeError(f"jupyter lab exited early:\n{self.log()}")
+            try:
+                with urllib.request.urlopen(self.base + "api/status", timeout=5):
+                    break
+            except OSError:
+                if time.monotonic() > deadline:
+                    self.close()
+                    raise RuntimeError(
+                        f"jupyter lab did not answer in {timeout} s:\n{self.log()}"
+                    ) from None
+                time.sleep(0.2)
+
+    def trust(self, path):
+        """Sign the notebook at ``path`` in this server's signature store."""
+        from nbformat.sign import NotebookNotary
+
+        nb = nbformat.read(str(path), as_version=4)
+        notary = NotebookNotary(db_file=str(self.signatures))
+        notary.sign(nb)
+        notary.store.close()
+
+    def url(self, name):
+        """The address that opens the notebook ``name`` (relative to the root)."""
+        return f"{self.base}lab/tree/{name}"
+
+    log = VoilaServer.log
+    close = VoilaServer.close
+    __enter__ = VoilaServer.__enter__
+    __exit__ = VoilaServer.__exit__
 
 
 def launch_chromium(playwright):
