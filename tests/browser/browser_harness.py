@@ -57,6 +57,24 @@ def free_port():
         return s.getsockname()[1]
 
 
+def kernel_env():
+    """This environment, with the sketchsoup_nb under test first on a kernel's path.
+
+    A kernel that the servers start imports the package these tests import
+    (a work tree's), not whichever copy is installed.
+    """
+    import sketchsoup_nb
+
+    root = str(Path(sketchsoup_nb.__file__).resolve().parents[1])
+    path = os.environ.get("PYTHONPATH", "")
+    return {
+        **os.environ,
+        "PYTHONPATH": root + (os.pathsep + path if path else ""),
+        "PYTHONUNBUFFERED": "1",
+        "MPLBACKEND": "Agg",
+    }
+
+
 def write_notebook(path, cells):
     """Write a notebook of code cells (strings) to ``path``."""
     nb = nbformat.v4.new_notebook()
@@ -82,7 +100,7 @@ class VoilaServer:
         self.url = f"http://127.0.0.1:{self.port}/"
         self.log_path = notebook.with_suffix(".voila.log")
         self._log = open(self.log_path, "w")  # noqa: SIM115 (closed in close())
-        env = {**os.environ, "PYTHONUNBUFFERED": "1", "MPLBACKEND": "Agg"}
+        env = kernel_env()
         self.process = subprocess.Popen(
             [
                 sys.executable,
@@ -174,9 +192,7 @@ class LabServer:
             json.dumps({"fetchNews": "false", "checkForUpdates": False})
         )
         env = {
-            **os.environ,
-            "PYTHONUNBUFFERED": "1",
-            "MPLBACKEND": "Agg",
+            **kernel_env(),
             "JUPYTERLAB_SETTINGS_DIR": str(lab / "settings"),
             "JUPYTERLAB_WORKSPACES_DIR": str(lab / "workspaces"),
         }
@@ -235,6 +251,44 @@ class LabServer:
     close = VoilaServer.close
     __enter__ = VoilaServer.__enter__
     __exit__ = VoilaServer.__exit__
+
+
+#: JavaScript: true once the notebook's kernel is idle and no cell waits to run ([*]).
+LAB_IDLE_JS = """
+() => {
+  const status = document.querySelector(".jp-Notebook-ExecutionIndicator");
+  const prompts = [...document.querySelectorAll(".jp-Notebook .jp-InputPrompt")];
+  return status !== null && status.dataset.status === "idle"
+    && document.body.innerText.includes("| Idle")
+    && !prompts.some((p) => p.textContent.includes("*"));
+}
+"""
+
+
+def open_in_lab(browser, lab, name, *, viewport=(1200, 900)):
+    """A new page showing notebook ``name`` in JupyterLab, its kernel idle.
+
+    The workspace is reset (``?reset``), so the page shows this notebook
+    alone, as on opening it from the file browser.
+    """
+    page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
+    page.goto(lab.url(name) + "?reset", timeout=60_000)
+    try:
+        page.wait_for_selector(".jp-Notebook .jp-Cell", state="attached", timeout=120_000)
+        page.wait_for_function(LAB_IDLE_JS, timeout=120_000)
+    except Exception:
+        page.screenshot(path=str(Path(lab.log_path).parent / "failed.png"))
+        raise AssertionError(f"JupyterLab did not show {name}; it said:\n{lab.log()}") from None
+    return page
+
+
+def run_all_in_lab(page, timeout=300):
+    """Run every cell of the notebook shown, one Shift+Enter each, as a user would."""
+    page.locator(".jp-Notebook .jp-Cell .jp-InputPrompt").first.click()
+    page.keyboard.press("Escape")
+    for _ in range(page.locator(".jp-Notebook .jp-CodeCell").count()):
+        page.keyboard.press("Shift+Enter")
+    page.wait_for_function(LAB_IDLE_JS, timeout=timeout * 1000)
 
 
 def launch_chromium(playwright):
