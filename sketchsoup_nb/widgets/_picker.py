@@ -156,6 +156,10 @@ class CorrespondencePicker(widgets.VBox):
             self._boxes.append(box)
         self._images[0].add_class("sketchsoup-picker-left")
         self._images[1].add_class("sketchsoup-picker-right")
+        self._dropdown.add_class("sketchsoup-picker-other")
+        self._undo.add_class("sketchsoup-picker-undo")
+        self._delete.add_class("sketchsoup-picker-delete")
+        self._status.add_class("sketchsoup-picker-status")
         self._events = []
         self._connect_events()
 
