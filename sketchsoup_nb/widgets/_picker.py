@@ -154,12 +154,7 @@ class CorrespondencePicker(widgets.VBox):
             )
             self._images.append(img)
             self._boxes.append(box)
-        self._images[0].add_class("sketchsoup-picker-left")
-        self._images[1].add_class("sketchsoup-picker-right")
-        self._dropdown.add_class("sketchsoup-picker-other")
-        self._undo.add_class("sketchsoup-picker-undo")
-        self._delete.add_class("sketchsoup-picker-delete")
-        self._status.add_class("sketchsoup-picker-status")
+        self._add_classes()
         self._events = []
         self._connect_events()
 
@@ -183,6 +178,19 @@ class CorrespondencePicker(widgets.VBox):
         if correspondences is not None:
             self.set_correspondences(correspondences, undoable=False)
         self._redraw()
+
+    def _add_classes(self):
+        """CSS classes by which a page (and the browser tests) finds the parts."""
+        parts = {
+            "left": self._images[0],
+            "right": self._images[1],
+            "other": self._dropdown,
+            "undo": self._undo,
+            "delete": self._delete,
+            "status": self._status,
+        }
+        for name, widget in parts.items():
+            widget.add_class(f"sketchsoup-picker-{name}")
 
     # -- events ----------------------------------------------------------------------------
 
