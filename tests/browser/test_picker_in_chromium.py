@@ -95,7 +95,9 @@ def test_undo_after_a_switch_leaves_the_hidden_pair_and_no_ring(session):
     left, right = page.locator(".sketchsoup-picker-left"), page.locator(".sketchsoup-picker-right")
     for loc, (x, y) in [(left, (30, 40)), (right, (200, 61)), (left, (117, 229))]:
         loc.click(position={"x": x + 0.5, "y": y + 0.5})
-    doc = state_where(state, lambda d: d["pending"], "the third click never arrived")
+    doc = state_where(
+        state, lambda d: d["pairs"] and d["pending"], "the third click never arrived"
+    )
     ((i, j, pts),) = doc["pairs"]
     assert (i, j) == (0, 1) and np.abs(np.subtract(pts[0], [30, 40, 200, 61])).max() <= ONE_PX
     status_says(page, "now click its partner on sketch 1")
