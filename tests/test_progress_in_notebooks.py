@@ -62,6 +62,18 @@ def text_outputs(cell):
     ]
 
 
+#: A bar stopped by an interrupt, 3 steps of 10 in.
+INTERRUPTED = """
+from sketchsoup_nb._progress import Progress
+try:
+    with Progress(True, 10, "demo") as bar:
+        bar.step(3)
+        raise KeyboardInterrupt
+except KeyboardInterrupt:
+    pass
+"""
+
+
 @pytest.fixture(scope="module")
 def executed(tmp_path_factory):
     """A notebook that indexes a small collection with progress=True, run and saved."""
@@ -79,6 +91,7 @@ def executed(tmp_path_factory):
             "import sketchsoup_nb as ss\nimport ipywidgets as widgets",
             "coll = ss.Collection.from_folder('fish', n_jobs=1, progress=True)",
             "coll.build_graph(k=3, n_jobs=1, progress=True)\nlen(coll)",
+            INTERRUPTED,
             "widgets.IntSlider(3)",  # a live widget: its view must stay
         )
     ]
@@ -99,7 +112,7 @@ def test_the_saved_notebook_has_no_view_of_a_closed_widget(executed):
     dead = [(k, m) for k, m in views if m not in state or m in closed]
     assert not dead, f"views of closed widgets (cell, model): {dead}"
     # The slider is still there, and nothing else is.
-    assert [k for k, _ in views] == [3]
+    assert [k for k, _ in views] == [4]
 
 
 def test_a_finished_bar_leaves_a_one_line_summary(executed):
@@ -109,3 +122,6 @@ def test_a_finished_bar_leaves_a_one_line_summary(executed):
         summaries = [t for t in lines if SUMMARY.match(t)]
         assert summaries, f"cell {k} shows no summary line, only {lines}"
     assert text_outputs(nb.cells[2])[-1] == "6"
+    # A bar stopped early says so, and leaves no widget either.
+    (line,) = text_outputs(nb.cells[3])
+    assert re.fullmatch(r"demo: stopped at 3/10 after \d\d:\d\d", line), line
