@@ -1,4 +1,4 @@
-"""Serve a notebook with Voila on 127.0.0.1 and drive it with Debian's chromium.
+"""Serve a notebook with Voila or JupyterLab on 127.0.0.1; drive it with Debian's chromium.
 
 Shared by the browser tests and ``benchmarks/explorer_fps.py``. Nothing here
 is a pytest fixture, so the benchmark can use it as a plain script.
@@ -57,6 +57,24 @@ def free_port():
         return s.getsockname()[1]
 
 
+def kernel_env():
+    """This environment, with the sketchsoup_nb under test first on a kernel's path.
+
+    A kernel that the servers start imports the package these tests import
+    (a work tree's), not whichever copy is installed.
+    """
+    import sketchsoup_nb
+
+    root = str(Path(sketchsoup_nb.__file__).resolve().parents[1])
+    path = os.environ.get("PYTHONPATH", "")
+    return {
+        **os.environ,
+        "PYTHONPATH": root + (os.pathsep + path if path else ""),
+        "PYTHONUNBUFFERED": "1",
+        "MPLBACKEND": "Agg",
+    }
+
+
 def write_notebook(path, cells):
     """Write a notebook of code cells (strings) to ``path``."""
     nb = nbformat.v4.new_notebook()
@@ -82,7 +100,7 @@ class VoilaServer:
         self.url = f"http://127.0.0.1:{self.port}/"
         self.log_path = notebook.with_suffix(".voila.log")
         self._log = open(self.log_path, "w")  # noqa: SIM115 (closed in close())
-        env = {**os.environ, "PYTHONUNBUFFERED": "1", "MPLBACKEND": "Agg"}
+        env = kernel_env()
         self.process = subprocess.Popen(
             [
                 sys.executable,
@@ -139,6 +157,138 @@ class VoilaServer:
     def __exit__(self, *exc):
         self.close()
         return False
+
+
+def missing_lab_tools():
+    """What a JupyterLab browser test needs beyond :func:`missing_tools`."""
+    if importlib.util.find_spec("jupyterlab") is None:
+        return ["jupyterlab (pip install jupyterlab)"]
+    return []
+
+
+class LabServer:
+    """``jupyter lab --allow-root --no-browser`` on a free port of 127.0.0.1.
+
+    It serves the folder ``root`` with no token or password (only this
+    machine can reach it), keeps its settings, workspaces and notebook
+    signatures in ``root/.lab`` (never the user's), and fetches no news.
+    :meth:`trust` marks a notebook as trusted, as a user who ran it would
+    have it (JupyterLab renders no widget of an untrusted one).
+    :meth:`url` is the address that opens a notebook. Use as a context
+    manager, or call :meth:`close`.
+    """
+
+    def __init__(self, root, *, timeout=120.0):
+        root = Path(root)
+        self.port = free_port()
+        self.base = f"http://127.0.0.1:{self.port}/"
+        self.log_path = root / "lab.log"
+        self._log = open(self.log_path, "w")  # noqa: SIM115 (closed in close())
+        lab = root / ".lab"
+        self.signatures = lab / "nbsignatures.db"
+        news = lab / "settings" / "@jupyterlab" / "apputils-extension"
+        news.mkdir(parents=True, exist_ok=True)
+        (news / "notification.jupyterlab-settings").write_text(
+            json.dumps({"fetchNews": "false", "checkForUpdates": False})
+        )
+        env = {
+            **kernel_env(),
+            "JUPYTERLAB_SETTINGS_DIR": str(lab / "settings"),
+            "JUPYTERLAB_WORKSPACES_DIR": str(lab / "workspaces"),
+        }
+        self.process = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "jupyterlab",
+                "--allow-root",
+                "--no-browser",
+                "--ServerApp.ip=127.0.0.1",
+                f"--ServerApp.port={self.port}",
+                "--ServerApp.port_retries=0",
+                "--IdentityProvider.token=",
+                "--ServerApp.password=",
+                f"--ServerApp.root_dir={root}",
+                "--LabApp.news_url=None",
+                "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate",
+                f"--NotebookNotary.db_file={self.signatures}",
+            ],
+            cwd=root,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            env=env,
+        )
+        deadline = time.monotonic() + timeout
+        while True:
+            if self.process.poll() is not None:
+                self.close()
+                raise RuntimeError(f"jupyter lab exited early:\n{self.log()}")
+            try:
+                with urllib.request.urlopen(self.base + "api/status", timeout=5):
+                    break
+            except OSError:
+                if time.monotonic() > deadline:
+                    self.close()
+                    raise RuntimeError(
+                        f"jupyter lab did not answer in {timeout} s:\n{self.log()}"
+                    ) from None
+                time.sleep(0.2)
+
+    def trust(self, path):
+        """Sign the notebook at ``path`` in this server's signature store."""
+        from nbformat.sign import NotebookNotary
+
+        nb = nbformat.read(str(path), as_version=4)
+        notary = NotebookNotary(db_file=str(self.signatures))
+        notary.sign(nb)
+        notary.store.close()
+
+    def url(self, name):
+        """The address that opens the notebook ``name`` (relative to the root)."""
+        return f"{self.base}lab/tree/{name}"
+
+    log = VoilaServer.log
+    close = VoilaServer.close
+    __enter__ = VoilaServer.__enter__
+    __exit__ = VoilaServer.__exit__
+
+
+#: JavaScript: true once the notebook's kernel is idle and no cell waits to run ([*]).
+LAB_IDLE_JS = """
+() => {
+  const status = document.querySelector(".jp-Notebook-ExecutionIndicator");
+  const prompts = [...document.querySelectorAll(".jp-Notebook .jp-InputPrompt")];
+  return status !== null && status.dataset.status === "idle"
+    && document.body.innerText.includes("| Idle")
+    && !prompts.some((p) => p.textContent.includes("*"));
+}
+"""
+
+
+def open_in_lab(browser, lab, name, *, viewport=(1200, 900)):
+    """A new page showing notebook ``name`` in JupyterLab, its kernel idle.
+
+    The workspace is reset (``?reset``), so the page shows this notebook
+    alone, as on opening it from the file browser.
+    """
+    page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
+    page.goto(lab.url(name) + "?reset", timeout=60_000)
+    try:
+        page.wait_for_selector(".jp-Notebook .jp-Cell", state="attached", timeout=120_000)
+        page.wait_for_function(LAB_IDLE_JS, timeout=120_000)
+    except Exception:
+        page.screenshot(path=str(Path(lab.log_path).parent / "failed.png"))
+        raise AssertionError(f"JupyterLab did not show {name}; it said:\n{lab.log()}") from None
+    return page
+
+
+def run_all_in_lab(page, timeout=300):
+    """Run every cell of the notebook shown, one Shift+Enter each, as a user would."""
+    page.locator(".jp-Notebook .jp-Cell .jp-InputPrompt").first.click()
+    page.keyboard.press("Escape")
+    for _ in range(page.locator(".jp-Notebook .jp-CodeCell").count()):
+        page.keyboard.press("Shift+Enter")
+    page.wait_for_function(LAB_IDLE_JS, timeout=timeout * 1000)
 
 
 def launch_chromium(playwright):
