@@ -160,7 +160,15 @@ def from_lab(lab):
     return to_uint8(rgb)
 
 
-def mix_lab(lab_a, lab_b, w):
+#: The longest hue turn :func:`mix_lab` takes to pass through a ``via`` hue (degrees):
+#: between nearly opposite hues the two arcs are alike, and the colours the
+#: image itself has tell which one the sequence really takes.
+MAX_VIA_TURN = 240.0
+#: Below this chroma a pixel's own hue is noise, and tells no direction.
+VIA_MIN_CHROMA = 5.0
+
+
+def mix_lab(lab_a, lab_b, w, *, via=None):
     """Mix two CIELAB colours in LCh: lightness, chroma magnitude and hue apart.
 
     ``L = (1 - w) L_a + w L_b``, ``C = (1 - w) C_a + w C_b`` and the hue
@@ -179,6 +187,13 @@ def mix_lab(lab_a, lab_b, w):
         CIELAB colours (L in [0, 100]).
     w : float or array-like broadcastable to (...)
         Share of ``lab_b``, in [0, 1].
+    via : array-like of CIELAB, (..., 3), optional
+        Colours whose hue the turn should pass through: where the two arcs
+        from ``h_a`` to ``h_b`` are alike (the shorter over 120 degrees, see
+        :data:`MAX_VIA_TURN`), the one holding the hue of ``via`` is taken
+        rather than the shorter. Blue to brown turns through green or
+        through magenta; an image of the sequence that is green says which.
+        Pixels of ``via`` below :data:`VIA_MIN_CHROMA` say nothing.
 
     Returns
     -------
@@ -208,6 +223,15 @@ def mix_lab(lab_a, lab_b, w):
     ca, cb = np.hypot(a[..., 1], a[..., 2]), np.hypot(b[..., 1], b[..., 2])
     ha, hb = np.arctan2(a[..., 2], a[..., 1]), np.arctan2(b[..., 2], b[..., 1])
     turn = (hb - ha + np.pi) % (2 * np.pi) - np.pi
+    if via is not None:
+        v = np.asarray(via, np.float64)
+        hv = np.arctan2(v[..., 2], v[..., 1])
+        up = (hb - ha) % (2 * np.pi)
+        through = np.where((hv - ha) % (2 * np.pi) < up, up, up - 2 * np.pi)
+        use = (np.hypot(v[..., 1], v[..., 2]) >= VIA_MIN_CHROMA) & (
+            np.abs(through) <= np.radians(MAX_VIA_TURN)
+        )
+        turn = np.where(use, through, turn)
     chroma = (1 - w) * ca + w * cb
     share = np.divide(
         w * cb, chroma, out=np.broadcast_to(w, chroma.shape).copy(), where=chroma > 1e-9
@@ -360,7 +384,8 @@ def stabilise_colours(images, masks, contours, forward, backward, *, rng=0):
     chain of dense consecutive correspondences to the first image and to the
     last; each end's colours are transferred to image k (eq. 10, L mean and
     variance), and the two results are mixed with the share ``k / (N - 1)``
-    of the last in LCh (:func:`mix_lab`). The object's mean chroma magnitude
+    of the last in LCh (:func:`mix_lab`), the hue turning through the hue of
+    image k's mean colour where the ends' hues are nearly opposite. The object's mean chroma magnitude
     is then kept at least at the ends' interpolated by position (chroma
     scaled up about grey where the fits shrank it), so the middle of a
     sequence is never greyer than its ends.
@@ -413,7 +438,10 @@ def stabilise_colours(images, masks, contours, forward, backward, *, rng=0):
             )
         # In LCh, so that complementary end colours do not grey out the middle.
         w = k / (n - 1)
-        blended = mix_lab(results[0], results[1], w)
+        # The hue turns the way image k's own colours say (blue to brown via its
+        # green): its object's mean colour, so pixel noise has no say.
+        via = labs[k][masks[k]].mean(0)
+        blended = mix_lab(results[0], results[1], w, via=via)
         _keep_chroma(blended, masks[k], (1 - w) * end_chroma[0] + w * end_chroma[1])
         im = images[k].copy()
         im[masks[k]] = from_lab(blended)[masks[k]]

@@ -130,6 +130,35 @@ def test_stabilised_colours_do_not_grey_out_between_complementary_ends():
     assert all(chroma(k) >= ends - 1.0 for k in (1, 2))
 
 
+def _hue(lab):
+    return float(np.degrees(np.arctan2(lab[..., 2], lab[..., 1]))) % 360
+
+
+def test_between_nearly_opposite_hues_the_mix_turns_the_way_the_image_goes():
+    # Issue 17, item 7: a blue-to-brown fish path through green came out pink and
+    # magenta: blue (283 deg) to brown (101 deg) is 178 deg one way, 182 the other.
+    blue = [40, 40 * np.cos(np.radians(283)), 40 * np.sin(np.radians(283))]
+    brown = [45, 40 * np.cos(np.radians(101)), 40 * np.sin(np.radians(101))]
+    green = [50, 40 * np.cos(np.radians(190)), 40 * np.sin(np.radians(190))]
+    assert not 101 < _hue(mix_lab(blue, brown, 0.5)) < 283  # the shorter arc: magenta
+    mid = mix_lab(blue, brown, 0.5, via=green)
+    assert 150 < _hue(mid) < 230  # through green, where the image is
+    # Close hues never loop round the circle for a via on the far side,
+    # and a near-grey via says nothing.
+    a, b = ([50, 40 * np.cos(np.radians(h)), 40 * np.sin(np.radians(h))] for h in (80, 100))
+    assert abs(_hue(mix_lab(a, b, 0.5, via=green)) - 90) < 1
+    grey = [50, 2.0, 1.0]
+    np.testing.assert_allclose(mix_lab(blue, brown, 0.5, via=grey), mix_lab(blue, brown, 0.5))
+
+
+def test_a_blue_green_brown_sequence_stays_green_in_the_middle():
+    seq = _flat_sequence([(40, 90, 200), (40, 140, 120), (60, 150, 50), (150, 110, 40)])
+    out = seq.stabilise_colour()
+    for k in (1, 2):
+        hue = _hue(to_lab(out.images[k])[out.masks[k]].mean(0))
+        assert 120 < hue < 290, (k, hue)  # blue, cyan or green, not magenta, red or orange
+
+
 def test_colour_stabilisation_of_binary_masks_is_skipped_with_a_note():
     data = datasets.synthetic_silhouettes(4, "bottle", seed=7, size=96, dims=1)
     seq = Sequence.from_images(data.masks, M=60)
