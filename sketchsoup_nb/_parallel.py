@@ -10,13 +10,23 @@ tasks on a distributed cluster. joblib and Dask do the scheduling; this
 module only picks one, counts its workers and reports progress through
 :class:`~sketchsoup_nb._progress.Progress`.
 
+A pool's workers end with the process that started them: each watches its
+parent (:func:`_exit_with_parent`), so a killed CLI leaves no worker behind
+holding memory (loky's own workers would run their current task and then
+wait five minutes for the next one), and :meth:`Runner.close` shuts the pool
+down once its stage is done.
+
 >>> from operator import add
 >>> sorted(run_batches(add, [(1, 2), (3, 4)], n_jobs=1))
 [(0, 3), (1, 7)]
 """
 
 import math
+import os
 import re
+import signal
+import threading
+import time
 
 from joblib import Parallel, delayed, effective_n_jobs
 
@@ -101,6 +111,38 @@ def _client(scheduler):
     )
 
 
+#: Seconds between a pool worker's checks that the process that started it is alive.
+PARENT_CHECK_INTERVAL = 0.5
+
+
+def _exit_with_parent(parent, interval=PARENT_CHECK_INTERVAL):
+    """Initializer of a pool worker: end this process soon after ``parent`` is gone.
+
+    A thread compares the worker's parent with ``parent`` (the process that
+    made the pool, passed in rather than read here, so that a parent dead
+    before the worker started is caught too); once the worker has been
+    handed to another process, nothing can take its results, and it kills
+    itself. Reading the parent is one system call per ``interval``. The
+    thread needs the GIL, so a task that holds it in compiled code ends when
+    that call returns. Where parents are not re-assigned (Windows), the thread
+    never fires.
+    """
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(interval)
+        os.kill(os.getpid(), getattr(signal, "SIGKILL", signal.SIGTERM))
+
+    threading.Thread(target=watch, name="sketchsoup_nb-parent-watch", daemon=True).start()
+
+
+def _shutdown_pool(*, kill):
+    """Stop the process-wide loky pool joblib reuses between ``Parallel`` calls."""
+    from joblib.externals.loky import get_reusable_executor
+
+    get_reusable_executor(reuse=True).shutdown(wait=True, kill_workers=kill)
+
+
 def _indexed(func, i, task):
     return i, func(*task)
 
@@ -109,7 +151,10 @@ class Runner:
     """Where batches run: this process, a joblib pool, or a Dask cluster.
 
     Use it as a context manager: a Client opened for an address is closed on
-    exit (a Client passed in is left open).
+    exit (a Client passed in is left open), and a process pool it started is
+    shut down (its workers killed when the block ends by an exception). The
+    pool's workers also end within about :data:`PARENT_CHECK_INTERVAL`
+    seconds of this process, however it dies.
 
     Parameters
     ----------
@@ -144,23 +189,32 @@ class Runner:
 
     def __init__(self, n_jobs=-1, scheduler=None, *, threads=False):
         self.threads = bool(threads)
+        self._pooled = False
         self.client, self._own = (None, False) if scheduler is None else _client(scheduler)
         if self.client is None:
             self.workers = effective_n_jobs(n_jobs)
         else:
             self.workers = max(1, sum(self.client.nthreads().values()))
 
-    def close(self):
-        """Close the Client this runner opened for an address."""
+    def close(self, *, kill=False):
+        """Close the Client this runner opened for an address, shut down its process pool.
+
+        The pool is joblib's process-wide one: a ``Parallel`` loop running in
+        another thread at that moment would lose its workers. ``kill`` stops
+        tasks still running rather than waiting for them.
+        """
         if self._own:
             self.client.close()
             self._own = False
+        if self._pooled:
+            self._pooled = False
+            _shutdown_pool(kill=kill)
 
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
+    def __exit__(self, exc_type, exc, tb):
+        self.close(kill=exc_type is not None)
         return False
 
     def run(self, func, tasks, *, weights=None, progress=None, stage=""):
@@ -208,11 +262,20 @@ class Runner:
             for i, t in enumerate(tasks):
                 yield i, func(*t)
             return
-        yield from Parallel(
-            n_jobs=self.workers,
-            backend="threading" if self.threads else "loky",
-            return_as="generator_unordered",
-        )(delayed(_indexed)(func, i, t) for i, t in enumerate(tasks))
+        if self.threads:
+            pool = Parallel(
+                n_jobs=self.workers, backend="threading", return_as="generator_unordered"
+            )
+        else:
+            self._pooled = True
+            pool = Parallel(
+                n_jobs=self.workers,
+                backend="loky",
+                return_as="generator_unordered",
+                initializer=_exit_with_parent,
+                initargs=(os.getpid(),),
+            )
+        yield from pool(delayed(_indexed)(func, i, t) for i, t in enumerate(tasks))
 
 
 def run_batches(

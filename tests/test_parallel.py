@@ -1,6 +1,13 @@
 """The batch runner: the same results here, in a process or thread pool, and on Dask."""
 
 import operator
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -89,3 +96,91 @@ def test_a_scheduler_that_does_not_answer_is_an_input_error(monkeypatch):
     monkeypatch.setattr(parallel, "CONNECT_TIMEOUT", 1.0)
     with pytest.raises(InputError, match="no Dask scheduler answered"):
         Runner(scheduler="tcp://127.0.0.1:9")
+
+
+#: The directory holding this checkout's package, for child interpreters.
+ROOT = str(Path(__file__).resolve().parents[1])
+
+
+def _alive(pid):
+    """The process exists and is not a zombie waiting to be reaped."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def _survivors(pids, within):
+    deadline = time.monotonic() + within
+    while (left := [p for p in pids if _alive(p)]) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return left
+
+
+_CHILD = """
+    import os, sys, time
+    from sketchsoup_nb._parallel import run_batches
+
+    def task(i):
+        print(os.getpid(), flush=True)
+        time.sleep(60)
+        return i
+
+    if __name__ == "__main__":
+        for _ in run_batches(task, [(i,) for i in range(4)], n_jobs=2):
+            pass
+"""
+
+linux_proc = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+
+
+@linux_proc
+def test_pool_workers_end_soon_after_their_parent_is_killed(tmp_path):
+    # Issue 16, item 6: workers of a SIGKILLed CLI lived on for minutes,
+    # running their task and then waiting for the next one.
+    script = tmp_path / "child.py"
+    script.write_text(textwrap.dedent(_CHILD))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")])}
+    workers = set()
+    with subprocess.Popen(
+        [sys.executable, str(script)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+        env=env,
+    ) as child:
+        try:
+            while len(workers) < 2 and (line := child.stdout.readline()):
+                workers.add(int(line))
+            assert len(workers) == 2, "the child did not start two workers"
+            assert all(_alive(p) for p in workers) and child.pid not in workers
+            os.kill(child.pid, signal.SIGKILL)
+            child.wait()
+            assert _survivors(workers, within=20) == []
+        finally:
+            child.kill()
+            for p in workers:
+                if _alive(p):
+                    os.kill(p, signal.SIGKILL)
+
+
+@linux_proc
+def test_a_runner_shuts_its_pool_down_when_its_block_ends():
+    with Runner(n_jobs=2) as runner:
+        pids = {pid for _, pid in runner.run(os.getpid, [()] * 8)}
+    assert pids and os.getpid() not in pids
+    assert [p for p in pids if _alive(p)] == []
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="parents are re-assigned on POSIX")
+def test_the_parent_watch_kills_a_worker_whose_parent_is_not_the_one_it_was_given():
+    # Given a parent that is not (or no longer) this process's, the watch
+    # fires at once: a parent that died before its worker started is caught.
+    code = (
+        "import time; from sketchsoup_nb._parallel import _exit_with_parent; "
+        "_exit_with_parent(-1, 0.01); time.sleep(30)"
+    )
+    env = {**os.environ, "PYTHONPATH": ROOT}
+    done = subprocess.run([sys.executable, "-c", code], env=env, timeout=25)
+    assert done.returncode == -signal.SIGKILL
