@@ -50,6 +50,13 @@ _INSIDE_TOL = 1e-9
 # temporaries to about half a megabyte each for any grid size.
 _CHUNK = 1 << 16
 
+#: Query points farther than 2**FAR_EXPONENT radii of the layout from its
+#: centre are first moved along the ray from the centre to that distance
+#: (by a power of two, exactly): every product of the projection on the
+#: hull then stays below the largest float. Up to there the weights are
+#: those of the point given, which is how a point at 1e300 gets them.
+FAR_EXPONENT = 1016
+
 
 def design_distances(displacements):
     """Average spatial distance between every pair of registered sketches.
@@ -381,15 +388,32 @@ class DesignSpace:
         edges = np.sort(self._triangles[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
         unique, counts = np.unique(edges, axis=0, return_counts=True)
         self._edges = unique[counts == 1]
-        start = p[self._edges[:, 0]]
-        direction = p[self._edges[:, 1]] - start
-        # The parameter s of the projection of q on the line a + s (b - a) is
-        # affine in q too.
-        along = direction / (direction**2).sum(axis=1, keepdims=True)
-        self._edge_start = start
-        self._edge_dir = direction
-        self._edge_linear = along.T.copy()
-        self._edge_offset = -(along * start).sum(axis=1)
+        # The projection on the boundary works in the unit frame: centred on
+        # the layout's bounding box and scaled by a power of two into
+        # [-1, 1], so that the far points it serves stay clear of overflow.
+        self._centre = (p.min(axis=0) + p.max(axis=0)) / 2.0
+        self._exponent = int(np.frexp(np.abs(p - self._centre).max())[1])
+        # The boundary's vertices and, per edge, where its ends are among them.
+        ring, ends = np.unique(self._edges, return_inverse=True)
+        self._ring = self._to_unit(p[ring])
+        self._ends = ends.reshape(-1, 2)
+        start, end = self._ring[self._ends[:, 0]], self._ring[self._ends[:, 1]]
+        self._edge_dir = end - start
+        self._start_dot = (start * self._edge_dir).sum(axis=1)
+        self._end_dot = (end * self._edge_dir).sum(axis=1)
+        self._edge_norm2 = np.maximum((self._edge_dir**2).sum(axis=1), np.finfo(float).tiny)
+
+    def _to_unit(self, q):
+        """``(q - centre) / 2**exponent``, at most ``2**FAR_EXPONENT`` per coordinate.
+
+        Halving first keeps ``q - centre`` finite for any finite ``q``, and
+        scaling by powers of two rounds nothing, so the layout and a query
+        make the same rounding errors.
+        """
+        half = q / 2.0 - self._centre / 2.0
+        top = np.frexp(np.abs(half).max(axis=-1))[1]
+        shift = np.minimum(1 - self._exponent, FAR_EXPONENT - top)
+        return np.ldexp(half, shift[..., None])
 
     def _update_points(self):
         # Flips and swaps are exact in floating point, so the canonical layout
@@ -482,16 +506,16 @@ class DesignSpace:
         Raises
         ------
         InputError
-            If ``xy`` is not two finite numbers.
+            If ``xy`` is not two finite real numbers. Any finite point is
+            fine: far away (up to the largest float) the weights are those
+            of the nearest boundary point, computed so that its sketch is
+            the right one (see :data:`FAR_EXPONENT`).
 
         References
         ----------
         .. [1] Arora et al., SketchSoup, 2017, section 4.3.
         """
-        try:
-            q = np.asarray(xy, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"xy must be a point (x, y) of two numbers: {exc}") from None
+        q = _real_array(xy, "xy", "a point (x, y) of two numbers")
         if q.shape != (2,):
             raise InputError(f"xy must be a point (x, y) of shape (2,), got shape {q.shape}")
         if not (math.isfinite(q[0]) and math.isfinite(q[1])):
@@ -526,11 +550,7 @@ class DesignSpace:
         """
         arrays = []
         for value, name in ((xs, "xs"), (ys, "ys")):
-            try:
-                a = np.asarray(value, dtype=np.float64)
-            except (TypeError, ValueError) as exc:
-                raise InputError(f"{name} must be an array of numbers: {exc}") from None
-            arrays.append(check_finite(a, name))
+            arrays.append(check_finite(_real_array(value, name, "an array of numbers"), name))
         try:
             x, y = np.broadcast_arrays(*arrays)
         except ValueError:
@@ -546,9 +566,18 @@ class DesignSpace:
         if self._is_1d:
             self._line_weights(q[:, 0], out)
             return out
-        rows = max(1, _CHUNK // len(self._triangles))
-        for start in range(0, len(q), rows):
-            self._plane_weights(q[start : start + rows], out[start : start + rows])
+        unit = self._to_unit(q)
+        # Out of the unit frame's square [-1, 1]**2, which holds the layout,
+        # is out of its hull: the nearest boundary point, without
+        # barycentrics that could overflow.
+        boxed = np.abs(unit).max(axis=1) <= 1.0
+        far = np.flatnonzero(~boxed)
+        self._boundary_weights(unit[far], far, out)
+        near = np.flatnonzero(boxed)
+        step = max(1, _CHUNK // len(self._triangles))
+        for start in range(0, len(near), step):
+            rows = near[start : start + step]
+            self._plane_weights(q[rows], unit[rows], rows, out)
         return out
 
     def _line_weights(self, t, out):
@@ -561,35 +590,69 @@ class DesignSpace:
         out[rows, self._order[k]] = 1.0 - alpha
         out[rows, self._order[k + 1]] = alpha
 
-    def _plane_weights(self, q, out):
+    def _plane_weights(self, q, unit, rows, out):
+        """Weights at ``q`` (canonical frame; ``unit`` in the unit frame) into ``out[rows]``."""
         n_tri = len(self._triangles)
-        bary = (q @ self._bary_linear + self._bary_offset).reshape(len(q), 3, n_tri)
+        # Elementwise rather than q @ linear, whose kernel (and so its last
+        # bit) depends on how many rows come at once.
+        linear = self._bary_linear
+        bary = q[:, 0:1] * linear[0] + q[:, 1:2] * linear[1] + self._bary_offset
+        bary = bary.reshape(len(q), 3, n_tri)
         # The triangle whose smallest barycentric is largest contains q if
         # any does; which of two triangles sharing an edge wins does not
         # matter, both give the same weights on it.
         low = np.minimum(np.minimum(bary[:, 0], bary[:, 1]), bary[:, 2])
         best = low.argmax(axis=1)
-        rows = np.arange(len(q))
-        inside = low[rows, best] >= -_INSIDE_TOL
-        if inside.all():
-            r, t = rows, best
-        else:
-            r, t = rows[inside], best[inside]
-            outside = rows[~inside]
-            self._boundary_weights(q[outside], outside, out)
+        index = np.arange(len(q))
+        inside = low[index, best] >= -_INSIDE_TOL
+        outside = ~inside
+        self._boundary_weights(unit[outside], rows[outside], out)
+        r, t = index[inside], best[inside]
         if len(r):
             w = np.maximum(bary[r, :, t], 0.0)
-            out[r[:, None], self._triangles[t]] = w / w.sum(axis=1, keepdims=True)
+            out[rows[r][:, None], self._triangles[t]] = w / w.sum(axis=1, keepdims=True)
 
-    def _boundary_weights(self, q, rows, out):
-        # Nearest point on each hull edge a + s (b - a), s clamped to [0, 1].
-        s = np.minimum(np.maximum(q @ self._edge_linear + self._edge_offset, 0.0), 1.0)
-        dx = q[:, 0:1] - (self._edge_start[:, 0] + s * self._edge_dir[:, 0])
-        dy = q[:, 1:2] - (self._edge_start[:, 1] + s * self._edge_dir[:, 1])
-        e = (dx * dx + dy * dy).argmin(axis=1)
-        s = s[np.arange(len(q)), e]
-        out[rows, self._edges[e, 0]] = 1.0 - s
-        out[rows, self._edges[e, 1]] = s
+    def _boundary_weights(self, u, rows, out):
+        """Weights of the nearest hull boundary point to ``u`` (unit frame) into ``out[rows]``.
+
+        The nearest point of edge ``a + s (b - a)`` has ``s`` the projection
+        ``t / |b - a|**2``, ``t = (u - a).(b - a)``, clamped to [0, 1]; its
+        squared distance is ``|u - a|**2 - s (2 t - s |b - a|**2)``, counted
+        from the end nearer to it (``a`` if ``s <= 1/2``, else ``b`` the same
+        way). Far away every ``|u - v|**2`` is ``|u|**2`` to the last bit, so
+        the vertices are ranked by ``|v|**2 - 2 u.v`` first, then by their
+        difference from the first's winner ``v0``,
+        ``|v|**2 - |v0|**2 - 2 u.(v - v0)``, which rounds only by the
+        distances between vertices, not by ``|u|``. The result is then the
+        exact one for a point within a few units in the last place of
+        ``u``: a point straight out from an edge keeps its place along it.
+        """
+        if not len(u):
+            return
+        ring, ends, d, n2 = self._ring, self._ends, self._edge_dir, self._edge_norm2
+        vx, vy = ring[:, 0], ring[:, 1]
+        size = vx * vx + vy * vy
+        step = max(1, _CHUNK // len(self._edges))
+        for start in range(0, len(u), step):
+            # Elementwise, not matrix products: the same bits for a point
+            # whether it comes alone or in a grid.
+            qx, qy = u[start : start + step, 0:1], u[start : start + step, 1:2]
+            r = rows[start : start + step]
+            v0 = (size - 2.0 * (qx * vx + qy * vy)).argmin(axis=1)[:, None]
+            vertex = size - size[v0] - 2.0 * (qx * (vx - vx[v0]) + qy * (vy - vy[v0]))
+            ud = qx * d[:, 0] + qy * d[:, 1]
+            t_start, t_end = ud - self._start_dot, self._end_dot - ud
+            s = np.clip(t_start / n2, 0.0, 1.0)
+            rest = 1.0 - s
+            gap = np.where(
+                s <= 0.5,
+                vertex[:, ends[:, 0]] - s * (2.0 * t_start - s * n2),
+                vertex[:, ends[:, 1]] - rest * (2.0 * t_end - rest * n2),
+            )
+            e = gap.argmin(axis=1)
+            s = s[np.arange(len(r)), e]
+            out[r, self._edges[e, 0]] = 1.0 - s
+            out[r, self._edges[e, 1]] = s
 
     def stress(self):
         """Kruskal's Stress-1 of the layout against :attr:`distances`.
@@ -695,6 +758,22 @@ class DesignSpace:
             distances, canonical, triangles, is_1d, axes, int(d["seed"]), int(d["n_init"])
         )
         return space
+
+
+def _real_array(value, name, what):
+    """``value`` as float64, refused unless it holds real numbers (no complex, text, bool)."""
+    try:
+        raw = np.asarray(value)
+        if raw.dtype.kind in "bcmMSUV":
+            raise TypeError(f"got {raw.dtype} values")
+        if raw.dtype.kind == "O":
+            # float(None) is NaN to numpy: name what is there instead.
+            for v in raw.ravel():
+                if isinstance(v, bool) or not isinstance(v, numbers.Real):
+                    raise TypeError(f"got {type(v).__name__} {v!r}")
+        return np.asarray(raw, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InputError(f"{name} must be {what}: {exc}") from None
 
 
 def _frozen(a):

@@ -1,9 +1,13 @@
 """The 2D design space: MDS layout, Delaunay weights, flips (SketchSoup section 4.3)."""
 
 import io
+import math
+from fractions import Fraction
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial import ConvexHull, Delaunay
 from scipy.spatial.distance import pdist, squareform
 from scipy.stats import spearmanr
@@ -208,6 +212,135 @@ def test_weights_grid_rejects_bad_points():
         space.weights_grid([0.0, np.nan], [0.0, 0.0])
     with pytest.raises(InputError, match="ys"):
         space.weights_grid([0.0], [np.inf])
+
+
+@pytest.mark.parametrize(
+    "xy", [[1j, 0.0], np.array([1.0, 2.0 + 0j]), [10**400, 0], [True, False], [None, 1.0]]
+)
+def test_weights_at_refuses_what_is_not_two_real_numbers(xy):
+    # Complex points used to lose their imaginary part with a warning, and
+    # an int beyond the floats raised a raw OverflowError.
+    space = _space(_layout_distances(4, seed=1))
+    with pytest.raises(InputError, match="xy must be a point"):
+        space.weights_at(xy)
+    with pytest.raises(InputError, match="xs must be"):
+        space.weights_grid([xy[0]], [0.0])
+
+
+# ---------------------------------------------------------------- far points
+
+
+def _exact_hull_weights(points, q):
+    """Brute force in exact rationals: the weights of the nearest hull boundary point to ``q``.
+
+    Every edge of the convex hull, the projection of ``q`` clamped to it,
+    and the nearest of those: no rounding, whatever the magnitude of ``q``.
+    """
+    ring = ConvexHull(points).vertices
+    p = [(Fraction(x), Fraction(y)) for x, y in points.tolist()]
+    qx, qy = Fraction(float(q[0])), Fraction(float(q[1]))
+    best = None
+    for i, j in zip(ring, np.roll(ring, -1), strict=True):
+        (ax, ay), (bx, by) = p[i], p[j]
+        dx, dy = bx - ax, by - ay
+        s = min(max(((qx - ax) * dx + (qy - ay) * dy) / (dx * dx + dy * dy), Fraction(0)), 1)
+        dist2 = (qx - ax - s * dx) ** 2 + (qy - ay - s * dy) ** 2
+        if best is None or dist2 < best[0]:
+            best = (dist2, i, j, s)
+    _, i, j, s = best
+    w = np.zeros(len(points))
+    w[i], w[j] = float(1 - s), float(s)
+    return w
+
+
+def _planar_space(points):
+    """A design space laid out exactly at ``points`` (their Delaunay triangles)."""
+    points = np.asarray(points, dtype=np.float64)
+    return DesignSpace.from_dict(
+        {
+            "points": points,
+            "triangles": Delaunay(points).simplices,
+            "distances": squareform(pdist(points)),
+            "seed": 0,
+            "n_init": 0,
+            "is_1d": False,
+            "axes": np.eye(2, dtype=np.int8),
+        }
+    )
+
+
+def test_far_points_get_the_sketch_in_their_direction():
+    # Issue 16, item 6: beyond about 1e18 from the origin every squared
+    # distance to the hull was the same float (or inf), and the first edge won.
+    space = _space(_layout_distances(6, seed=11))
+    for q in ([1e18, 0.0], [-1e19, 3e18], [0.0, -1e300], [1e300, 1e300], [-1.7e308, 1e308]):
+        direction = np.asarray(q) / np.abs(q).max()
+        w = space.weights_at(q)
+        assert w[np.argmax(space.points @ direction)] == 1.0, q
+        np.testing.assert_array_equal(w, _exact_hull_weights(space.points, q))
+        np.testing.assert_array_equal(space.weights_grid(q[0], q[1])[0], w)
+
+
+@pytest.mark.parametrize("far", [1e3, 1e18, 1e300])
+def test_a_far_point_straight_out_from_an_edge_keeps_its_place_along_it(far):
+    # Every edge point is as near as a float can tell from (far, 0.3): only
+    # the comparison relative to the first pass's winner sees 0.3.
+    space = _planar_space([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0], [0.2, 0.1]])
+    np.testing.assert_allclose(space.weights_at([far, 0.3]), [0, 0.35, 0.65, 0, 0], atol=1e-15)
+    np.testing.assert_allclose(space.weights_at([-0.5, -far]), [0.75, 0.25, 0, 0, 0], atol=1e-15)
+    np.testing.assert_array_equal(space.weights_at([far, far]), [0, 0, 1, 0, 0])
+
+
+def _general_position(points):
+    """No three points nearly on a line, none nearly on another (so the hull is the ring)."""
+    size = np.ptp(points, axis=0).max()
+    for i in range(len(points)):
+        for j in range(i + 1, len(points)):
+            d = points[j] - points[i]
+            cross = d[0] * (points[:, 1] - points[i, 1]) - d[1] * (points[:, 0] - points[i, 0])
+            cross[[i, j]] = np.inf
+            if np.abs(cross).min() < 1e-3 * size**2:
+                return False
+    return True
+
+
+@st.composite
+def _far_queries(draw):
+    """A random layout (any offset and scale) and points far outside its hull, up to 1e300."""
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    n = draw(st.integers(3, 8))
+    scale = 10.0 ** draw(st.integers(-3, 6))
+    offset = rng.uniform(-1e3, 1e3, 2) * scale
+    points = offset + scale * rng.uniform(-1.0, 1.0, (n, 2))
+    centre = points.mean(axis=0)
+    queries = []
+    for _ in range(draw(st.integers(1, 6))):
+        angle = draw(st.floats(0.0, 2 * math.pi))
+        radius = scale * 10.0 ** draw(st.floats(1.0, 300.0 - math.log10(scale)))
+        queries.append(centre + radius * np.array([math.cos(angle), math.sin(angle)]))
+    # Points in an edge's region, straight out from it, where two sketches share the weight.
+    ring = ConvexHull(points).vertices
+    for _ in range(draw(st.integers(0, 3))):
+        k = draw(st.integers(0, len(ring) - 1))
+        a, b = points[ring[k]], points[ring[(k + 1) % len(ring)]]
+        normal = np.array([b[1] - a[1], a[0] - b[0]]) / np.hypot(*(b - a))
+        along, out = draw(st.floats(0.0, 1.0)), scale * 10.0 ** draw(st.floats(-1.0, 4.0))
+        queries.append(a + along * (b - a) + out * normal)
+    return points, np.array(queries)
+
+
+@settings(max_examples=150, deadline=None)
+@given(_far_queries())
+def test_weights_far_outside_are_those_of_the_nearest_hull_point(case):
+    points, queries = case
+    if not _general_position(points):
+        return
+    space = _planar_space(points)
+    w = space.weights_grid(queries[:, 0], queries[:, 1])
+    _check_weights(w, len(points))
+    for q, row in zip(queries, w, strict=True):
+        np.testing.assert_allclose(row, _exact_hull_weights(points, q), atol=1e-7)
+        np.testing.assert_array_equal(space.weights_at(q), row)
     with pytest.raises(InputError, match="broadcast"):
         space.weights_grid([0.0, 1.0], [0.0, 1.0, 2.0])
 
