@@ -13,8 +13,10 @@ module only picks one, counts its workers and reports progress through
 A pool's workers end with the process that started them: each watches its
 parent (:func:`_exit_with_parent`), so a killed CLI leaves no worker behind
 holding memory (loky's own workers would run their current task and then
-wait five minutes for the next one), and :meth:`Runner.close` shuts the pool
-down once its stage is done.
+wait five minutes for the next one). Between stages the pool stays up for
+the next one (joblib reuses it: starting workers that import the package
+takes seconds), it ends with the process, and a stage ended by an exception
+takes its workers down with it.
 
 >>> from operator import add
 >>> sorted(run_batches(add, [(1, 2), (3, 4)], n_jobs=1))
@@ -151,10 +153,11 @@ class Runner:
     """Where batches run: this process, a joblib pool, or a Dask cluster.
 
     Use it as a context manager: a Client opened for an address is closed on
-    exit (a Client passed in is left open), and a process pool it started is
-    shut down (its workers killed when the block ends by an exception). The
-    pool's workers also end within about :data:`PARENT_CHECK_INTERVAL`
-    seconds of this process, however it dies.
+    exit (a Client passed in is left open); when the block ends by an
+    exception, the process pool it used is shut down and its tasks killed.
+    Otherwise the pool stays for the next stage; its workers end with this
+    process, within about :data:`PARENT_CHECK_INTERVAL` seconds however it
+    dies.
 
     Parameters
     ----------
@@ -196,25 +199,25 @@ class Runner:
         else:
             self.workers = max(1, sum(self.client.nthreads().values()))
 
-    def close(self, *, kill=False):
-        """Close the Client this runner opened for an address, shut down its process pool.
+    def close(self, *, pool=False):
+        """Close the Client this runner opened for an address.
 
-        The pool is joblib's process-wide one: a ``Parallel`` loop running in
-        another thread at that moment would lose its workers. ``kill`` stops
-        tasks still running rather than waiting for them.
+        With ``pool``, also shut down the process pool this runner used,
+        killing its running tasks. It is joblib's process-wide pool: a
+        ``Parallel`` loop in another thread at that moment loses its workers.
         """
         if self._own:
             self.client.close()
             self._own = False
-        if self._pooled:
+        if pool and self._pooled:
             self._pooled = False
-            _shutdown_pool(kill=kill)
+            _shutdown_pool(kill=True)
 
     def __enter__(self):
         return self
 
     def __exit__(self, exc_type, exc, tb):
-        self.close(kill=exc_type is not None)
+        self.close(pool=exc_type is not None)
         return False
 
     def run(self, func, tasks, *, weights=None, progress=None, stage=""):

@@ -165,12 +165,42 @@ def test_pool_workers_end_soon_after_their_parent_is_killed(tmp_path):
                     os.kill(p, signal.SIGKILL)
 
 
+_EXITS = """
+    import os, sys
+    from sketchsoup_nb._parallel import run_batches
+
+    if __name__ == "__main__":
+        for _, pid in run_batches(os.getpid, [()] * 8, n_jobs=2):
+            print(pid, flush=True)
+"""
+
+
 @linux_proc
-def test_a_runner_shuts_its_pool_down_when_its_block_ends():
-    with Runner(n_jobs=2) as runner:
-        pids = {pid for _, pid in runner.run(os.getpid, [()] * 8)}
+def test_pool_workers_end_with_a_process_that_exits_normally(tmp_path):
+    script = tmp_path / "child.py"
+    script.write_text(textwrap.dedent(_EXITS))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    workers = {int(line) for line in done.stdout.split()}
+    assert workers
+    assert _survivors(workers, within=20) == []
+
+
+@linux_proc
+def test_a_runner_ended_by_an_exception_takes_its_workers_down():
+    pids = set()
+    with pytest.raises(KeyError), Runner(n_jobs=2) as runner:
+        for _, pid in runner.run(os.getpid, [()] * 8):
+            pids.add(pid)
+        raise KeyError("the consumer failed")
     assert pids and os.getpid() not in pids
-    assert [p for p in pids if _alive(p)] == []
+    assert _survivors(pids, within=20) == []
+    # The next stage starts a pool of its own.
+    with Runner(n_jobs=2) as runner:
+        assert len(dict(runner.run(os.getpid, [()] * 4))) == 4
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="parents are re-assigned on POSIX")
