@@ -122,9 +122,9 @@ def _exit_with_parent(parent, interval=PARENT_CHECK_INTERVAL):
 
     A thread compares the worker's parent with ``parent`` (the process that
     made the pool, passed in rather than read here, so that a parent dead
-    before the worker started is caught too); once the worker has been
-    handed to another process, nothing can take its results, and it kills
-    itself. Reading the parent is one system call per ``interval``. The
+    before the worker started is caught too); once another process (init,
+    or a subreaper) has adopted the worker, nothing can take its results,
+    and it kills itself. Reading the parent is one system call per ``interval``. The
     thread needs the GIL, so a task that holds it in compiled code ends when
     that call returns. Where parents are not re-assigned (Windows), the thread
     never fires.
@@ -138,11 +138,11 @@ def _exit_with_parent(parent, interval=PARENT_CHECK_INTERVAL):
     threading.Thread(target=watch, name="sketchsoup_nb-parent-watch", daemon=True).start()
 
 
-def _shutdown_pool(*, kill):
-    """Stop the process-wide loky pool joblib reuses between ``Parallel`` calls."""
+def _shutdown_pool():
+    """Stop the process-wide loky pool joblib reuses between ``Parallel`` calls, now."""
     from joblib.externals.loky import get_reusable_executor
 
-    get_reusable_executor(reuse=True).shutdown(wait=True, kill_workers=kill)
+    get_reusable_executor(reuse=True).shutdown(wait=True, kill_workers=True)
 
 
 def _indexed(func, i, task):
@@ -211,7 +211,7 @@ class Runner:
             self._own = False
         if pool and self._pooled:
             self._pooled = False
-            _shutdown_pool(kill=True)
+            _shutdown_pool()
 
     def __enter__(self):
         return self
