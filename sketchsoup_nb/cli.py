@@ -19,9 +19,11 @@ EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
 #: What ``samples`` (and the demo) generate: views of each sketched object,
-#: ground-truth points kept per pair of views in ``correspondences.json``,
-#: images of each silhouette family and their largest side in pixels.
-SAMPLE_VIEWS, SAMPLE_MAX_POINTS = 6, 200
+#: ground-truth points kept per pair of views in ``ground_truth.json`` (dense,
+#: for measuring a registration), clicks per pair in ``clicks.json`` (what a
+#: user gives ``register --correspondences``, SketchSoup section 3.5), images
+#: of each silhouette family and their largest side in pixels.
+SAMPLE_VIEWS, SAMPLE_MAX_POINTS, SAMPLE_CLICKS = 6, 200, 6
 SAMPLE_SILHOUETTES, SAMPLE_SILHOUETTE_SIDE = 120, 256
 #: Most images per row of a sequence's contact sheet.
 SHEET_MAX_COLUMNS = 10
@@ -64,10 +66,14 @@ def _write_samples(out, *, seed, size, quiet):
             if group == "sketches":
                 data = synthetic_sketches(name, views=SAMPLE_VIEWS, seed=seed, size=size)
                 paths = data.save(folder)
+                names = [Path(p).stem for p in paths if Path(p).suffix == ".png"]
                 io.save_correspondences(
-                    folder / "correspondences.json",
+                    folder / "ground_truth.json",
                     data.all_correspondences(max_points=SAMPLE_MAX_POINTS),
-                    names=[Path(p).stem for p in paths if Path(p).suffix == ".png"],
+                    names=names,
+                )
+                io.save_correspondences(
+                    folder / "clicks.json", data.clicks(SAMPLE_CLICKS), names=names
                 )
             else:
                 data = synthetic_silhouettes(
@@ -83,6 +89,11 @@ def cmd_samples(args):
     written = _write_samples(args.out, seed=args.seed, size=args.size, quiet=args.quiet)
     for (group, name), (folder, _) in written.items():
         print(f"{group}/{name}: {folder}")
+    print(
+        "each sketches folder: view_*.png; clicks.json, a few clicks per pair for "
+        "'register --correspondences'; ground_truth.json (dense points) and ground_truth.npz "
+        "(the 3D truth), to measure a registration against"
+    )
     return 0
 
 

@@ -55,7 +55,7 @@ def test_samples_writes_loadable_data(tmp_path):
     for folder in sk:
         s = ss.load_sketches(folder)
         assert len(s) == 6 and s.shape == (128, 128)
-        corr = io.load_correspondences(folder / "correspondences.json")
+        corr = io.load_correspondences(folder / "ground_truth.json")
         assert (0, 1) in corr and (1, 0) in corr
         pts = corr[(0, 1)]
         assert ((pts >= 0) & (pts < 128)).all()

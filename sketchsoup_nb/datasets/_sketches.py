@@ -20,6 +20,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .._images import to_uint8
 from .._validate import check_choice, check_int, check_number
@@ -43,6 +44,11 @@ _CREASE, _BOUNDARY, _MARKING = 1, 2, 4
 
 # Pixel amounts below are for a 512-pixel image and scale with size / 512.
 _REF_SIZE = 512.0
+
+# SyntheticSketches.clicks: a point is ambiguous when another drawn point
+# comes within _CLICK_NEAR pixels of it in one view but lies more than
+# _CLICK_SPREAD times that from it in another.
+_CLICK_NEAR, _CLICK_SPREAD = 6.0, 3.0
 
 
 # --------------------------------------------------------------------------
@@ -1038,6 +1044,94 @@ class SyntheticSketches:
             for i in range(n)
             for j in range(n)
             if i != j
+        }
+
+    def clicks(self, count=5, *, representative=0):
+        """A few correspondences a user would click, from one view to each other one.
+
+        Section 3.5 of the paper asks the user for 3 to 5 correspondences
+        between the most representative sketch and every other sketch, and
+        makes them transitive through it. These are such clicks, taken from
+        the ground truth: the same ``count`` points of the object in every
+        pair, so they are the same clicks on the representative view. The
+        points are crease points drawn in every view, spread by farthest-point
+        sampling (the smallest distance, over the views, to the points already
+        chosen), and never where another drawn point comes near in one view
+        but lies far away in another (an edge seen end-on, two edges crossing
+        in the picture), where a click could mean either.
+
+        Parameters
+        ----------
+        count : int
+            Clicks per pair, at least 1.
+        representative : int
+            The view every pair starts from.
+
+        Returns
+        -------
+        dict
+            ``{(representative, j): float32 (count, 4)}`` for every other
+            view ``j``, rows ``x_r, y_r, x_j, y_j`` in pixels, the format
+            :func:`sketchsoup_nb.register` takes.
+
+        Raises
+        ------
+        InputError
+            A bad ``count`` or ``representative``, or fewer than ``count``
+            points of the object are drawn, unambiguous, in every view.
+
+        References
+        ----------
+        .. [1] R. Arora, I. Darolia, V. P. Namboodiri, K. Singh, A. Bousseau,
+           "SketchSoup: Exploratory Ideation using Design Sketches", Computer
+           Graphics Forum 36(8), 2017, section 3.5.
+
+        Examples
+        --------
+        >>> data = synthetic_sketches("mug", views=3, size=128)
+        >>> c = data.clicks(4)
+        >>> sorted(c), c[(0, 1)].shape
+        ([(0, 1), (0, 2)], (4, 4))
+        >>> bool((c[(0, 1)][:, :2] == c[(0, 2)][:, :2]).all())  # the same clicks on view 0
+        True
+        """
+        count = check_int(count, "count", low=1)
+        r = self._view(representative, "representative")
+        n = len(self.images)
+        near = _CLICK_NEAR * self.images[0].shape[0] / _REF_SIZE
+        xy = np.stack([self.points2d(v) for v in range(n)])  # (N, P, 2)
+        cand = np.flatnonzero(self.creases & self.visible.all(axis=0))
+        # Every (candidate, drawn point) pair closer than `near` in some view.
+        pairs = []
+        for v in range(n):
+            drawn = np.flatnonzero(self.visible[v])
+            hits = cKDTree(xy[v, drawn]).query_ball_point(xy[v, cand], near)
+            pairs += [(k, q) for k, row in enumerate(hits) for q in drawn[row]]
+        k, q = np.array(pairs, np.int64).reshape(-1, 2).T
+        far = np.hypot(*(xy[:, cand[k]] - xy[:, q]).transpose(2, 0, 1)).max(axis=0)
+        ambiguous = np.zeros(len(cand), bool)
+        ambiguous[k[far > _CLICK_SPREAD * near]] = True
+        cand = cand[~ambiguous]
+        if len(cand) < count:
+            raise InputError(
+                f"count={count} clicks asked for, but only {len(cand)} points of the "
+                f"{self.kind} are drawn, unambiguous, in all {n} views"
+            )
+        at = xy[:, cand]  # (N, K, 2)
+        spread = (at - at.mean(axis=1, keepdims=True)).transpose(1, 0, 2).reshape(len(cand), -1)
+        chosen = [int(np.argmax((spread**2).sum(1)))]
+        gap = np.full(len(cand), np.inf)
+        while True:
+            d = np.hypot(*(at - at[:, chosen[-1] : chosen[-1] + 1]).transpose(2, 0, 1))
+            gap = np.minimum(gap, d.min(axis=0))
+            if len(chosen) == count:
+                break
+            chosen.append(int(np.argmax(gap)))
+        keep = cand[np.sort(chosen)]
+        return {
+            (r, j): np.hstack([xy[r, keep], xy[j, keep]]).astype(np.float32)
+            for j in range(n)
+            if j != r
         }
 
     def registration_error(self, space=None):

@@ -50,8 +50,10 @@ from ._warp import DenseInterpolator, MeshWarper, build_mesh, fit_points
 __all__ = [
     "CLICK_FIRST_LEVEL",
     "CLICK_TOLERANCE",
+    "CONTRADICTION",
     "HIGH_QUALITY",
     "MISSING_IN_OLD_FILES",
+    "SAME_CLICK",
     "SAME_POINT",
     "USER_REFINE_WEIGHT",
     "USER_REPLACES",
@@ -63,8 +65,21 @@ __all__ = [
 #: Section 3.4: matches scoring at least this are high quality.
 HIGH_QUALITY = 2
 
-#: User points of one sketch closer than this (pixels) are one point.
+#: User points of one sketch closer than this (pixels) are one point (the
+#: same row given twice, or for both orders of a pair).
 SAME_POINT = 0.5
+
+#: Clicks on one sketch closer than this (pixels) are meant as the same point
+#: of the drawing: clicked for two partners, they join those partners
+#: (transitivity, section 3.5), and two partners of them in one sketch must
+#: agree. Different points of the object drawn farther apart than this are
+#: never joined.
+SAME_CLICK = 2.0
+
+#: Two partners in one sketch of the same click (within :data:`SAME_CLICK`)
+#: that lie farther apart than this (pixels) contradict each other; closer,
+#: the second row repeats the first and only the first is kept.
+CONTRADICTION = 8.0
 
 #: A stroke sample closer than this many sample cells to a user point is
 #: replaced by the user point (one mesh vertex, not two on top of each other).
@@ -425,10 +440,18 @@ def _prealign(a, b):
 
 
 class _UserPoints:
-    """User correspondences as samples and fixed matches (section 3.5)."""
+    """User correspondences as samples and fixed matches (section 3.5).
+
+    A click is a point of one sketch. Clicks within :data:`SAME_POINT` are
+    one sample; clicks within :data:`SAME_CLICK` are the same point of the
+    drawing, which joins their partners and must not have two partners far
+    apart in one sketch. Different points of the object drawn a few pixels
+    apart are neither: each keeps its own partner.
+    """
 
     def __init__(self, n):
         self.points = [[] for _ in range(n)]  # extra samples per sketch (x, y)
+        self.rows = {}  # (i, j) with i < j -> [(p_local, q_local), ...] as given
         self.direct = {}  # (i, j) -> {p_local: q_local}
 
     def add(self, s, xy):
@@ -438,45 +461,73 @@ class _UserPoints:
         self.points[s].append((float(xy[0]), float(xy[1])))
         return len(self.points[s]) - 1
 
-    def link(self, i, j, p, q, eps):
-        for a, b, x, y in ((i, j, p, q), (j, i, q, p)):
-            m = self.direct.setdefault((a, b), {})
-            if x in m and m[x] != y:
-                old = np.array(self.points[b][m[x]])
-                new = np.array(self.points[b][y])
-                if np.hypot(*(old - new)) > eps:
-                    xy = self.points[a][x]
-                    raise InputError(
-                        f"correspondences contradict each other: point ({xy[0]:g}, {xy[1]:g}) "
-                        f"of sketch {a} is matched to both ({old[0]:g}, {old[1]:g}) and "
-                        f"({new[0]:g}, {new[1]:g}) in sketch {b}"
-                    )
-            m[x] = y
+    def link(self, i, j, p, q):
+        """Record that point ``p`` of sketch i is point ``q`` of sketch j."""
+        if i > j:
+            i, j, p, q = j, i, q, p
+        self.rows.setdefault((i, j), []).append((p, q))
 
-    def transitive(self, n, eps):
-        """Fixed matches between partners of a common sketch (through its points)."""
+    def _xy(self, s, idx):
+        return np.asarray(self.points[s], np.float64).reshape(-1, 2)[np.asarray(idx, np.int64)]
+
+    def settle(self):
+        """Check the rows against each other and keep one partner per point.
+
+        Raises
+        ------
+        InputError
+            The same click (two points within :data:`SAME_CLICK`) has
+            partners more than :data:`CONTRADICTION` pixels apart.
+        """
+        for (i, j), rows in sorted(self.rows.items()):
+            p, q = np.array(rows, np.int64).T
+            ends = ((i, j, self._xy(i, p), self._xy(j, q)), (j, i, self._xy(j, q), self._xy(i, p)))
+            for a, b, here, there in ends:
+                near = np.hypot(*(here[:, None] - here[None]).transpose(2, 0, 1)) <= SAME_CLICK
+                apart = np.hypot(*(there[:, None] - there[None]).transpose(2, 0, 1))
+                bad = np.argwhere(near & (apart > CONTRADICTION))
+                if len(bad):
+                    r1, r2 = bad[0]
+                    (x, y), (u, v), (s, t) = here[r1], there[r1], there[r2]
+                    raise InputError(
+                        f"correspondences contradict each other: point ({x:g}, {y:g}) of "
+                        f"sketch {a} is matched to both ({u:g}, {v:g}) and ({s:g}, {t:g}) in "
+                        f"sketch {b}, {apart[r1, r2]:.3g} px apart (clicks within "
+                        f"{SAME_CLICK:g} px are one point, which has one partner per sketch)"
+                    )
+            fwd, back = self.direct.setdefault((i, j), {}), self.direct.setdefault((j, i), {})
+            for pi, qj in rows:
+                if pi not in fwd and qj not in back:  # else it repeats a row
+                    fwd[pi], back[qj] = qj, pi
+
+    def transitive(self, n):
+        """Fixed matches between partners of a common sketch (through its points).
+
+        Sketches a and b are matched where the same click on a third sketch
+        r (points of r within :data:`SAME_CLICK`, the nearest) is matched to
+        both; pairs with matches of their own are left as given.
+        """
         derived = {}
         for r in range(n):
-            partners = [b for (a, b) in self.direct if a == r]
+            partners = [b for (a, b) in self.direct if a == r and self.direct[(a, b)]]
             for a in partners:
                 for b in partners:
-                    if a == b or (a, b) in self.direct:
+                    if a == b or self.direct.get((a, b)):
                         continue
-                    ra = self.direct[(r, a)]
-                    rb = self.direct[(r, b)]
-                    for pr, qa in ra.items():
-                        best, best_d = None, eps
-                        pa = np.array(self.points[r][pr])
-                        for pr2, qb in rb.items():
-                            d = np.hypot(*(pa - np.array(self.points[r][pr2])))
-                            if d < best_d:
-                                best, best_d = qb, d
-                        if best is not None:
-                            derived.setdefault((a, b), {})[qa] = best
+                    ra, rb = self.direct[(r, a)], self.direct[(r, b)]
+                    pa, pb = list(ra), list(rb)
+                    d = np.hypot(
+                        *(self._xy(r, pa)[:, None] - self._xy(r, pb)[None]).transpose(2, 0, 1)
+                    )
+                    m = derived.setdefault((a, b), {})
+                    for k, near in enumerate(d.argmin(1)):
+                        if d[k, near] <= SAME_CLICK:
+                            m.setdefault(ra[pa[k]], rb[pb[near]])
         for key, m in derived.items():
-            self.direct.setdefault(key, {})
-            for p, q in m.items():
-                self.direct[key].setdefault(p, q)
+            if m:
+                self.direct.setdefault(key, {})
+                for p, q in m.items():
+                    self.direct[key].setdefault(p, q)
 
 
 class Engine:
@@ -688,8 +739,9 @@ class Engine:
         users = _UserPoints(n)
         for (i, j), pts in user.items():
             for xi, yi, xj, yj in pts:
-                users.link(i, j, users.add(i, (xi, yi)), users.add(j, (xj, yj)), self.eps_px)
-        users.transitive(n, self.eps_px)
+                users.link(i, j, users.add(i, (xi, yi)), users.add(j, (xj, yj)))
+        users.settle()
+        users.transitive(n)
         for s, p in enumerate(pre):
             extra = np.asarray(users.points[s], np.float64).reshape(-1, 2)
             keep = self._clear_of(p.samples, extra)
