@@ -1,5 +1,6 @@
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -150,3 +151,72 @@ def test_existing_outputs_are_overwritten_only_with_force(tmp_path, capsys):
     # A wrong extension is refused before any work.
     assert cli.main(["tour", str(space), "--out", str(tmp_path / "t.png")]) == 2
     assert "must end in .gif or .mp4" in capsys.readouterr().err
+
+
+# -- the samples' clicks and ground truth (issue 17, item 1) -------------------------------
+
+
+def _error_at(space, path):
+    """Median over pairs of the per-pair median end-point error at a file's points."""
+    pairs = sorted(io.load_correspondences(path).items())
+    errors = [
+        ss.datasets.endpoint_error(space.warp_field(i, j), c[:, :2], c[:, 2:])
+        for (i, j), c in pairs
+    ]
+    return float(np.median(errors))
+
+
+@pytest.fixture(scope="module")
+def samples_128(tmp_path_factory):
+    out = tmp_path_factory.mktemp("samples")
+    assert cli.main(["samples", "--out", str(out), "--size", "128", "--quiet"]) == 0
+    return out
+
+
+def test_samples_write_clicks_and_ground_truth_and_say_what_each_is_for(samples_128, capsys):
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    for kind in ss.datasets.SKETCH_KINDS:
+        folder = samples_128 / "sketches" / kind
+        extra = sorted(p.name for p in folder.iterdir() if p.suffix != ".png")
+        assert extra == ["clicks.json", "ground_truth.json", "ground_truth.npz"]
+        clicks = io.load_correspondences(folder / "clicks.json")
+        assert sorted(clicks) == [(0, j) for j in range(1, cli.SAMPLE_VIEWS)]
+        assert {len(c) for c in clicks.values()} == {cli.SAMPLE_CLICKS}
+        truth = io.load_correspondences(folder / "ground_truth.json")
+        assert len(truth) == cli.SAMPLE_VIEWS * (cli.SAMPLE_VIEWS - 1)
+        assert max(len(c) for c in truth.values()) == cli.SAMPLE_MAX_POINTS
+        # Every click is a ground-truth pair of the same views.
+        data = ss.datasets.synthetic_sketches(kind, views=cli.SAMPLE_VIEWS, seed=0, size=128)
+        for (i, j), c in clicks.items():
+            d = np.abs(data.correspondences(i, j)[None] - c[:, None]).max(-1)
+            assert (d.min(1) < 1e-3).all()
+        assert not (folder / "correspondences.json").exists()
+    # The README says what each file is for, in its list item.
+    items = {}
+    for item in readme.split("\n- `")[1:]:
+        name, _, text = item.partition("`")
+        items[name] = " ".join(text.split("\n\n")[0].split())
+    assert "--correspondences" in items["clicks.json"]
+    assert "measure" in items["ground_truth.json"]
+    assert "not for `--correspondences`" in items["ground_truth.json"]
+    assert "3D points" in items["ground_truth.npz"]
+
+
+@pytest.mark.slow
+def test_register_accepts_every_samples_clicks_file_and_they_help(samples_128, tmp_path, capsys):
+    """The issue's commands: ``register`` with the samples' own clicks exits 0,
+    and the error at the ground-truth points is no worse than without them."""
+    for kind in ss.datasets.SKETCH_KINDS:
+        folder = samples_128 / "sketches" / kind
+        errors = {}
+        for tag, extra in (
+            ("none", []),
+            ("clicks", ["--correspondences", str(folder / "clicks.json")]),
+        ):
+            out = tmp_path / f"{kind}-{tag}.npz"
+            code = cli.main(["register", str(folder), "--out", str(out), "--quiet", *extra])
+            assert code == 0, capsys.readouterr().err
+            space = ss.SketchSpace.load(out)
+            errors[tag] = _error_at(space, folder / "ground_truth.json")
+        print(kind, errors)
+        assert errors["clicks"] <= errors["none"], (kind, errors)

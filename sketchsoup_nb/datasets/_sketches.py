@@ -46,9 +46,10 @@ _CREASE, _BOUNDARY, _MARKING = 1, 2, 4
 _REF_SIZE = 512.0
 
 # SyntheticSketches.clicks: a point is ambiguous when another drawn point
-# comes within _CLICK_NEAR pixels of it in one view but lies more than
-# _CLICK_SPREAD times that from it in another.
-_CLICK_NEAR, _CLICK_SPREAD = 6.0, 3.0
+# comes within _CLICK_NEAR pixels of it in one view (scaled, but never below
+# _CLICK_NEAR_MIN, a click's own imprecision) but lies more than _CLICK_SPREAD
+# times that from it in another.
+_CLICK_NEAR, _CLICK_NEAR_MIN, _CLICK_SPREAD = 6.0, 3.0, 2.5
 
 
 # --------------------------------------------------------------------------
@@ -1098,7 +1099,7 @@ class SyntheticSketches:
         count = check_int(count, "count", low=1)
         r = self._view(representative, "representative")
         n = len(self.images)
-        near = _CLICK_NEAR * self.images[0].shape[0] / _REF_SIZE
+        near = max(_CLICK_NEAR * self.images[0].shape[0] / _REF_SIZE, _CLICK_NEAR_MIN)
         xy = np.stack([self.points2d(v) for v in range(n)])  # (N, P, 2)
         cand = np.flatnonzero(self.creases & self.visible.all(axis=0))
         # Every (candidate, drawn point) pair closer than `near` in some view.

@@ -9,6 +9,7 @@ import pytest
 
 from sketchsoup_nb.datasets import SKETCH_KINDS, SyntheticSketches, _sketches, synthetic_sketches
 from sketchsoup_nb.errors import InputError
+from sketchsoup_nb.sketch._engine import CONTRADICTION, SAME_CLICK
 
 VIEWS = 4
 
@@ -250,3 +251,51 @@ def test_registration_error_is_the_median_over_pairs_of_the_endpoint_error():
         data.registration_error(Shifted())
     with pytest.raises(InputError, match="SketchSpace, a callable"):
         data.registration_error("space.npz")
+
+
+# -- clicks: what a user would click (issue 17, item 1) ------------------------------------
+
+
+@pytest.mark.parametrize("kind", SKETCH_KINDS)
+def test_clicks_are_ground_truth_from_one_view_well_apart_and_on_ink(kind):
+    s = make(kind, 128)
+    clicks = s.clicks(6, representative=1)
+    assert sorted(clicks) == [(1, j) for j in range(VIEWS) if j != 1]
+    first = clicks[(1, 0)]
+    for (r, j), c in clicks.items():
+        assert c.dtype == np.float32 and c.shape == (6, 4)
+        # The same points of view 1 in every pair (one click each, transitive).
+        np.testing.assert_array_equal(c[:, :2], first[:, :2])
+        # Each row is a ground-truth pair.
+        d = np.abs(s.correspondences(r, j)[None] - c[:, None]).max(-1)
+        assert (d.min(1) < 1e-4).all()
+        for view, xy in ((r, c[:, :2]), (j, c[:, 2:])):
+            assert dark_near(s.images[view], xy).all()
+            gap = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1))
+            np.fill_diagonal(gap, np.inf)
+            assert gap.min() > 10.0, (kind, view, gap.min())
+
+
+@pytest.mark.parametrize("kind", SKETCH_KINDS)
+def test_no_click_sits_where_the_ground_truth_contradicts_itself(kind):
+    """Every ground-truth point that register would take for the same click
+    (within SAME_CLICK in the representative view) has its partner within
+    CONTRADICTION of the click's partner: the click means one point."""
+    for size in (128, 512):
+        s = make(kind, size)
+        for (r, j), c in s.clicks(6).items():
+            truth = s.correspondences(r, j).astype(np.float64)
+            for x, y, u, v in c:
+                near = np.hypot(truth[:, 0] - x, truth[:, 1] - y) <= SAME_CLICK
+                assert near.any()
+                assert np.hypot(truth[near, 2] - u, truth[near, 3] - v).max() < CONTRADICTION
+
+
+def test_clicks_bad_arguments():
+    s = make("mug", 128)
+    with pytest.raises(InputError, match="count"):
+        s.clicks(0)
+    with pytest.raises(InputError, match="representative"):
+        s.clicks(3, representative=VIEWS)
+    with pytest.raises(InputError, match="only .* points of the mug"):
+        s.clicks(100_000)

@@ -374,3 +374,57 @@ def test_the_clicks_smooth_map_by_their_number():
     np.testing.assert_allclose(fit_points(line, line + 1, pts), pts + 1)
     # More: a thin-plate spline through every pair.
     np.testing.assert_allclose(fit_points(src, bend, src), bend, atol=1e-6)
+
+
+# -- which clicks are the same point, and when they contradict (issue 17, item 1) ------------
+
+
+@pytest.mark.parametrize("offset", [0.0, 1.5])
+def test_the_same_click_with_partners_30_px_apart_is_a_contradiction(views, offset):
+    corr = {(0, 1): [(30, 30, 40, 40), (30 + offset, 30, 70, 40)]}
+    with pytest.raises(InputError, match=r"contradict.*\(40, 40\) and \(70, 40\).*30 px apart"):
+        register(views[:2], corr, **QUICK)
+
+
+def test_the_contradiction_is_found_across_the_two_orders_of_a_pair(views):
+    corr = {(0, 1): [(30, 30, 40, 40)], (1, 0): [(70, 40, 30.5, 30)]}
+    with pytest.raises(InputError, match="sketch 0 is matched to both"):
+        register(views[:2], corr, **QUICK)
+
+
+def _fixed_pairs(space, i, j):
+    """The user matches kept fixed for (i, j), as (x_i, y_i, x_j, y_j) rows."""
+    rows, cols = space.fixed_matches(i, j)
+    return np.hstack([space.samples[i][rows], space.samples[j][cols]]).round(3).tolist()
+
+
+def test_close_but_different_points_keep_their_own_partners(views):
+    """Two points of the object drawn 4 px apart in sketch 0 (the ground truth's
+    case: an edge seen end-on) whose partners lie 30 px apart are two clicks,
+    not one contradicting itself."""
+    corr = {(0, 1): [(30, 30, 40, 40), (34, 30, 70, 40)]}
+    space = register(views[:2], corr, **QUICK)
+    assert sorted(_fixed_pairs(space, 0, 1)) == [[30, 30, 40, 40], [34, 30, 70, 40]]
+    assert sorted(_fixed_pairs(space, 1, 0)) == [[40, 40, 30, 30], [70, 40, 34, 30]]
+
+
+def test_a_repeated_click_is_kept_once(views):
+    corr = {(0, 1): [(30, 30, 40, 40), (30, 30, 43, 41)], (1, 0): [(40, 40, 30, 30)]}
+    space = register(views[:2], corr, **QUICK)
+    assert _fixed_pairs(space, 0, 1) == [[30, 30, 40, 40]]
+    assert _fixed_pairs(space, 1, 0) == [[40, 40, 30, 30]]
+
+
+def test_transitivity_joins_the_same_click_and_never_points_10_px_apart(views):
+    """Sketch 0's click at (30, 30) for sketch 1 and at (31.5, 30) for sketch 2 is
+    one point (within SAME_CLICK): its partners are matched to each other. Its
+    clicks at (60, 35) and (70, 35) are two points: no match between (61, 36)
+    and (71, 37)."""
+    assert _engine.SAME_CLICK < 10
+    corr = {
+        (0, 1): [(30, 30, 31, 32), (60, 35, 61, 36)],
+        (0, 2): [(31.5, 30, 33, 31), (70, 35, 71, 37)],
+    }
+    space = register(views[:3], corr, **QUICK)
+    assert _fixed_pairs(space, 1, 2) == [[31, 32, 33, 31]]
+    assert _fixed_pairs(space, 2, 1) == [[33, 31, 31, 32]]
