@@ -73,7 +73,7 @@ def _write_samples(out, *, seed, size, quiet):
                     names=names,
                 )
                 io.save_correspondences(
-                    folder / "clicks.json", data.clicks(SAMPLE_CLICKS), names=names
+                    folder / "clicks.json", data.clicks(count=SAMPLE_CLICKS), names=names
                 )
             else:
                 data = synthetic_silhouettes(

@@ -218,5 +218,20 @@ def test_register_accepts_every_samples_clicks_file_and_they_help(samples_128, t
             assert code == 0, capsys.readouterr().err
             space = ss.SketchSpace.load(out)
             errors[tag] = _error_at(space, folder / "ground_truth.json")
-        print(kind, errors)
-        assert errors["clicks"] <= errors["none"], (kind, errors)
+        # Measured (128 px): mug 11.5 -> 8.3 px, car 7.5 -> 5.6 px, lamp 6.4 -> 4.4 px.
+        assert errors["clicks"] <= 0.85 * errors["none"], (kind, errors)
+
+
+def test_ground_truth_is_refused_as_clicks_in_one_line(samples_128, tmp_path, capsys):
+    """The dense ground truth has points of different edges drawn within a
+    pixel or two in one view whose partners lie apart in another: register
+    names such a point instead of following it."""
+    folder = samples_128 / "sketches" / "mug"
+    truth = folder / "ground_truth.json"
+    code = cli.main(
+        ["register", str(folder), "--out", str(tmp_path / "s.npz"), "--quiet"]
+        + ["--correspondences", str(truth)]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert "contradict each other" in err and "px apart" in err

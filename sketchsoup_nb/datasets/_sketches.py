@@ -1047,7 +1047,7 @@ class SyntheticSketches:
             if i != j
         }
 
-    def clicks(self, count=5, *, representative=0):
+    def clicks(self, *, count=5, representative=0):
         """A few correspondences a user would click, from one view to each other one.
 
         Section 3.5 of the paper asks the user for 3 to 5 correspondences
@@ -1064,7 +1064,7 @@ class SyntheticSketches:
         Parameters
         ----------
         count : int
-            Clicks per pair, at least 1.
+            Clicks per pair, at least 1; the paper's users give 3 to 5.
         representative : int
             The view every pair starts from.
 
@@ -1090,7 +1090,7 @@ class SyntheticSketches:
         Examples
         --------
         >>> data = synthetic_sketches("mug", views=3, size=128)
-        >>> c = data.clicks(4)
+        >>> c = data.clicks(count=4)
         >>> sorted(c), c[(0, 1)].shape
         ([(0, 1), (0, 2)], (4, 4))
         >>> bool((c[(0, 1)][:, :2] == c[(0, 2)][:, :2]).all())  # the same clicks on view 0
@@ -1104,7 +1104,7 @@ class SyntheticSketches:
         cand = np.flatnonzero(self.creases & self.visible.all(axis=0))
         # Every (candidate, drawn point) pair closer than `near` in some view.
         pairs = []
-        for v in range(n):
+        for v in range(n if len(cand) >= count else 0):
             drawn = np.flatnonzero(self.visible[v])
             hits = cKDTree(xy[v, drawn]).query_ball_point(xy[v, cand], near)
             pairs += [(k, q) for k, row in enumerate(hits) for q in drawn[row]]

@@ -259,7 +259,7 @@ def test_registration_error_is_the_median_over_pairs_of_the_endpoint_error():
 @pytest.mark.parametrize("kind", SKETCH_KINDS)
 def test_clicks_are_ground_truth_from_one_view_well_apart_and_on_ink(kind):
     s = make(kind, 128)
-    clicks = s.clicks(6, representative=1)
+    clicks = s.clicks(count=6, representative=1)
     assert sorted(clicks) == [(1, j) for j in range(VIEWS) if j != 1]
     first = clicks[(1, 0)]
     for (r, j), c in clicks.items():
@@ -283,7 +283,7 @@ def test_no_click_sits_where_the_ground_truth_contradicts_itself(kind):
     CONTRADICTION of the click's partner: the click means one point."""
     for size in (128, 512):
         s = make(kind, size)
-        for (r, j), c in s.clicks(6).items():
+        for (r, j), c in s.clicks(count=6).items():
             truth = s.correspondences(r, j).astype(np.float64)
             for x, y, u, v in c:
                 near = np.hypot(truth[:, 0] - x, truth[:, 1] - y) <= SAME_CLICK
@@ -294,8 +294,8 @@ def test_no_click_sits_where_the_ground_truth_contradicts_itself(kind):
 def test_clicks_bad_arguments():
     s = make("mug", 128)
     with pytest.raises(InputError, match="count"):
-        s.clicks(0)
+        s.clicks(count=0)
     with pytest.raises(InputError, match="representative"):
-        s.clicks(3, representative=VIEWS)
+        s.clicks(count=3, representative=VIEWS)
     with pytest.raises(InputError, match="only .* points of the mug"):
-        s.clicks(100_000)
+        s.clicks(count=100_000)
