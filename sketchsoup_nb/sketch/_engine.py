@@ -493,7 +493,8 @@ class _UserPoints:
                         f"correspondences contradict each other: point ({x:g}, {y:g}) of "
                         f"sketch {a} is matched to both ({u:g}, {v:g}) and ({s:g}, {t:g}) in "
                         f"sketch {b}, {apart[r1, r2]:.3g} px apart (clicks within "
-                        f"{SAME_CLICK:g} px are one point, which has one partner per sketch)"
+                        f"{SAME_CLICK:g} px are one point, which has one partner per sketch): "
+                        "move or delete one of the two"
                     )
             fwd, back = self.direct.setdefault((i, j), {}), self.direct.setdefault((j, i), {})
             for pi, qj in rows:
