@@ -1,6 +1,6 @@
 """One way to report progress, whatever the caller passed as ``progress=``.
 
-``progress`` may be None (silent), True (a ``tqdm.auto`` bar), a ``tqdm``-like
+``progress`` may be None or False (silent), True (a ``tqdm.auto`` bar), a ``tqdm``-like
 object (anything with ``update``), or a callable ``progress(done, total)``
 (the same convention as the dataset downloads). ``total`` is None when the
 number of steps is not known in advance (a stream of frames); a callable
@@ -15,6 +15,8 @@ widget: model not found".
 """
 
 import sys
+
+from .errors import InputError
 
 
 def _notebook_bar(tqdm):
@@ -32,8 +34,15 @@ class Progress:
         self.total = None if total is None else int(total)
         self.done = 0
         self.stage = stage
-        if progress is True:
+        if progress is False:
+            progress = None
+        elif progress is True:
             progress = self._own_bar(total, stage)
+        elif progress is not None and not (hasattr(progress, "update") or callable(progress)):
+            raise InputError(
+                "progress must be None, False, True, a tqdm bar or a callable "
+                f"progress(done, total); got {type(progress).__name__}"
+            )
         self._target = progress
         if hasattr(progress, "reset") and not self._own:
             progress.reset(total=total)

@@ -125,3 +125,15 @@ def test_a_finished_bar_leaves_a_one_line_summary(executed):
     # A bar stopped early says so, and leaves no widget either.
     (line,) = text_outputs(nb.cells[3])
     assert re.fullmatch(r"demo: stopped at 3/10 after \d\d:\d\d", line), line
+
+
+def test_progress_false_is_silent_and_other_values_are_named(capsys):
+    # progress=False raised "'bool' object is not callable" at the first step.
+    from sketchsoup_nb._progress import Progress
+
+    bar = Progress(False, 3, "stage")
+    bar.step(3)
+    bar.close()
+    assert capsys.readouterr() == ("", "")
+    with pytest.raises(ss.errors.InputError, match="progress must be"):
+        Progress("yes", 3)

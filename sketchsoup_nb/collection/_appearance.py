@@ -385,10 +385,10 @@ def stabilise_colours(images, masks, contours, forward, backward, *, rng=0):
     last; each end's colours are transferred to image k (eq. 10, L mean and
     variance), and the two results are mixed with the share ``k / (N - 1)``
     of the last in LCh (:func:`mix_lab`), the hue turning through the hue of
-    image k's mean colour where the ends' hues are nearly opposite. The object's mean chroma magnitude
-    is then kept at least at the ends' interpolated by position (chroma
-    scaled up about grey where the fits shrank it), so the middle of a
-    sequence is never greyer than its ends.
+    image k's mean colour where the ends' hues are nearly opposite. The
+    object's mean chroma magnitude is then kept at least at the ends'
+    interpolated by position (chroma scaled up about grey where the fits
+    shrank it), so the middle of a sequence is never greyer than its ends.
 
     Parameters
     ----------
