@@ -370,11 +370,20 @@ def _keep_chroma(lab, mask, target):
     The colour transfers (eq. 10) are least-squares fits, which shrink the
     chroma of a poorly correlated pair; the mean chroma magnitude of each
     inner image is kept at least at the ends' interpolated by position, so
-    the middle of a sequence is never greyer than its ends.
+    the middle of a sequence is never greyer than its ends. The chroma is
+    measured as the image will show it, after the 8-bit sRGB round trip that
+    clips colours outside the gamut, and scaled again (a few times) until it
+    holds.
     """
-    have = _mean_chroma(lab, mask)
-    if 0.0 < have < target:
+    for _ in range(KEEP_CHROMA_ROUNDS):
+        have = _mean_chroma(to_lab(from_lab(lab)), mask)
+        if not 0.0 < have < target:
+            return
         lab[mask, 1:] *= target / have
+
+
+#: How many times :func:`_keep_chroma` scales the chroma up against the gamut's clipping.
+KEEP_CHROMA_ROUNDS = 4
 
 
 def stabilise_colours(images, masks, contours, forward, backward, *, rng=0):
