@@ -88,6 +88,27 @@ def write_notebook(path, cells):
     return Path(path)
 
 
+def _wait_until_up(server, url, name, timeout):
+    """Poll ``url`` until the server answers (any HTTP status); close it and raise on failure."""
+    deadline = time.monotonic() + timeout
+    while True:
+        if server.process.poll() is not None:
+            server.close()
+            raise RuntimeError(f"{name} exited early:\n{server.log()}")
+        try:
+            with urllib.request.urlopen(url, timeout=5):
+                return
+        except urllib.error.HTTPError:  # it answers: up, whatever it says
+            return
+        except OSError:
+            if time.monotonic() > deadline:
+                server.close()
+                raise RuntimeError(
+                    f"{name} did not answer in {timeout} s:\n{server.log()}"
+                ) from None
+            time.sleep(0.2)
+
+
 class VoilaServer:
     """``voila --no-browser`` on a free port of 127.0.0.1, serving one notebook.
 
@@ -117,23 +138,7 @@ class VoilaServer:
             stderr=subprocess.STDOUT,
             env=env,
         )
-        deadline = time.monotonic() + timeout
-        while True:
-            if self.process.poll() is not None:
-                self.close()
-                raise RuntimeError(f"voila exited early:\n{self.log()}")
-            try:
-                with urllib.request.urlopen(self.url, timeout=5):
-                    break
-            except urllib.error.HTTPError:  # it answers: up, whatever it says
-                break
-            except OSError:
-                if time.monotonic() > deadline:
-                    self.close()
-                    raise RuntimeError(
-                        f"voila did not answer in {timeout} s:\n{self.log()}"
-                    ) from None
-                time.sleep(0.2)
+        _wait_until_up(self, self.url, "voila", timeout)
 
     def log(self):
         """What voila printed so far."""
@@ -218,21 +223,7 @@ class LabServer:
             stderr=subprocess.STDOUT,
             env=env,
         )
-        deadline = time.monotonic() + timeout
-        while True:
-            if self.process.poll() is not None:
-                self.close()
-                raise RuntimeError(f"jupyter lab exited early:\n{self.log()}")
-            try:
-                with urllib.request.urlopen(self.base + "api/status", timeout=5):
-                    break
-            except OSError:
-                if time.monotonic() > deadline:
-                    self.close()
-                    raise RuntimeError(
-                        f"jupyter lab did not answer in {timeout} s:\n{self.log()}"
-                    ) from None
-                time.sleep(0.2)
+        _wait_until_up(self, self.base + "api/status", "jupyter lab", timeout)
 
     def trust(self, path):
         """Sign the notebook at ``path`` in this server's signature store."""
