@@ -10,10 +10,11 @@ from ._deform import DeformedPair, deformed_pair, endpoint_error
 from ._download import DatasetSpec, download, extract, fetch_dataset
 from ._media import COLOUR_MEDIA, MEDIA, media_variant
 from ._silhouettes import SILHOUETTE_FAMILIES, SyntheticSilhouettes, synthetic_silhouettes
-from ._sketches import SKETCH_KINDS, SyntheticSketches, synthetic_sketches
+from ._sketches import DEPTH_KINDS, SKETCH_KINDS, SyntheticSketches, synthetic_sketches
 
 __all__ = [
     "SKETCH_KINDS",
+    "DEPTH_KINDS",
     "SILHOUETTE_FAMILIES",
     "SyntheticSketches",
     "SyntheticSilhouettes",

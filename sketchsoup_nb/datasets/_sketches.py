@@ -26,9 +26,14 @@ from .._validate import check_choice, check_int, check_number
 from ..errors import InputError
 from ._deform import endpoint_error
 
-__all__ = ["SKETCH_KINDS", "SyntheticSketches", "synthetic_sketches"]
+__all__ = ["DEPTH_KINDS", "SKETCH_KINDS", "SyntheticSketches", "synthetic_sketches"]
 
+#: The objects of the samples and the demo (their output stays as it was).
 SKETCH_KINDS = ("mug", "car", "lamp")
+
+#: More objects with parts at many depths, for multi-view benchmarks; any of
+#: :data:`SKETCH_KINDS` or these is a valid ``kind``.
+DEPTH_KINDS = ("chair", "shoe")
 
 #: Dihedral angle (degrees) above which a mesh edge is a crease and is drawn
 #: from every viewpoint.
@@ -372,6 +377,173 @@ def _lamp(p):
     return mesh
 
 
+def _beam(mesh, p0, p1, half_a, half_b):
+    """A closed box of (2 half_a, 2 half_b) rectangular section from p0 to p1.
+
+    All of its edges are 90 degree creases, so it is drawn the same way from
+    every side, the way a chair's legs and rails are.
+    """
+    p0, p1 = np.asarray(p0, np.float64), np.asarray(p1, np.float64)
+    axis = _unit(p1 - p0)
+    ref = np.array([0.0, 0.0, 1.0]) if abs(axis[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    side = _unit(np.cross(axis, ref))
+    up = np.cross(side, axis)
+    corners = [half_a * sa * side + half_b * sb * up for sa, sb in _BEAM_CORNERS]
+    mesh.loft(np.stack([[p + c for c in corners] for p in (p0, p1)]), cap_start=True, cap_end=True)
+
+
+_BEAM_CORNERS = ((1, 1), (-1, 1), (-1, -1), (1, -1))
+
+
+def _chair(p):
+    """A four-legged chair with a slatted, raked back and stretchers.
+
+    Parameters
+    ----------
+    p : dict
+        ``seat_width``, ``seat_depth``, ``seat_height``, ``back_height``
+        (above the seat), ``back_rake`` (degrees) and ``leg`` (leg
+        thickness), in model units; x points forward, z up.
+
+    Returns
+    -------
+    _Mesh
+        Boxes only: every drawn line is a crease at one of many depths (front
+        legs, back posts, slats, stretchers), which is what makes nearby
+        views move differently across the drawing.
+    """
+    w, d, h = p["seat_width"], p["seat_depth"], p["seat_height"]
+    back, leg = p["back_height"], 0.5 * p["leg"]
+    rake = math.tan(math.radians(p["back_rake"]))
+    t = 0.09  # seat board
+    mesh = _Mesh()
+    _beam(
+        mesh,
+        (-0.5 * d - 0.02, 0.0, h - 0.5 * t),
+        (0.5 * d + 0.03, 0.0, h - 0.5 * t),
+        0.5 * w + 0.02,
+        0.5 * t,
+    )
+    xf, xb, yl = 0.5 * d - leg - 0.03, -0.5 * d + leg + 0.02, 0.5 * w - leg - 0.03
+    top = h + back
+    for s in (-1, 1):
+        y = s * yl
+        _beam(mesh, (xf, y, 0.0), (xf, y, h - t), leg, leg)
+        _beam(mesh, (xb, y, 0.0), (xb, y, h - t), leg, leg)
+        # The back post rises from the seat, raked backwards.
+        _beam(mesh, (xb, y, h), (xb - rake * back, y, top), leg, 0.9 * leg)
+        # Side stretcher between the legs.
+        _beam(mesh, (xf, y, 0.26 * h), (xb, y, 0.3 * h), 0.55 * leg, 0.55 * leg)
+    _beam(mesh, (xb, -yl, 0.36 * h), (xb, yl, 0.36 * h), 0.55 * leg, 0.55 * leg)
+    _beam(mesh, (xf, -yl, 0.22 * h), (xf, yl, 0.22 * h), 0.55 * leg, 0.55 * leg)
+
+    def post_x(z):
+        return xb - rake * (z - h)
+
+    # Top rail, lower rail and three slats between them.
+    z_top, z_low = top - 0.14 * back, h + 0.34 * back
+    rail = 0.6 * leg
+    _beam(mesh, (post_x(z_top), -yl, z_top), (post_x(z_top), yl, z_top), 0.8 * rail, 0.14 * back)
+    _beam(mesh, (post_x(z_low), -yl, z_low), (post_x(z_low), yl, z_low), 0.8 * rail, 0.05 * back)
+    for frac in (-0.5, 0.0, 0.5):
+        y = frac * yl
+        z0, z1 = z_low + 0.05 * back, z_top - 0.14 * back
+        _beam(mesh, (post_x(z0), y, z0), (post_x(z1), y, z1), 0.09 * w, 0.5 * rail)
+    return mesh
+
+
+def _shoe(p):
+    """A sneaker: an extruded sole and a lofted upper with its opening and seams.
+
+    Parameters
+    ----------
+    p : dict
+        ``length``, ``width``, ``collar_height``, ``toe_height`` (of the
+        upper above the sole), ``sole`` (thickness) and ``toe_spring`` (how
+        far the sole turns up at the toe), in model units; x runs from heel
+        to toe, z up.
+
+    Returns
+    -------
+    _Mesh
+        The sole (its rims are creases, its walls smooth), the upper (open at
+        the collar and throat, whose rim is a boundary; its two sides meet
+        along the vamp), and markings: the midsole stripe, the toe cap, the
+        quarter panels, the heel seam and laces bridging the throat.
+    """
+    length, width = p["length"], p["width"]
+    sole, spring = p["sole"], p["toe_spring"]
+    k = 64
+    u_ring = 2.0 * np.pi * np.arange(k) / k
+
+    def outline(u):
+        x = 0.5 * length * (1.0 - np.cos(u))
+        f = x / length
+        # Wider at the ball of the foot, the inner side straighter.
+        y = np.sin(u) * 0.5 * width * (0.74 + 0.34 * f) + 0.07 * width * np.sin(np.pi * f) ** 2
+        return x, y
+
+    def sole_bottom(x):
+        return spring * np.clip((x / length - 0.68) / 0.32, 0.0, 1.0) ** 2
+
+    def smooth(t):
+        t = np.clip(t, 0.0, 1.0)
+        return t * t * (3.0 - 2.0 * t)
+
+    def upper(u, v):
+        x, y = outline(u)
+        f = x / length
+        yc = 0.07 * width * np.sin(np.pi * f) ** 2
+        xc = np.clip(x, 0.22 * length, 0.78 * length)
+        # The opening (collar and throat) narrows to nothing along the vamp.
+        s_top = 0.62 * (1.0 - smooth((f - 0.18) / 0.52))
+        s = 1.0 - (1.0 - s_top) * v**2
+        rise = p["toe_height"] + (p["collar_height"] - p["toe_height"]) * (
+            1.0 - smooth((f - 0.3) / 0.55)
+        )
+        inset = 0.985
+        return np.stack(
+            [
+                xc + (x - xc) * s * inset,
+                yc + (y - yc) * s * inset,
+                sole_bottom(x) + sole + rise * np.sin(0.5 * np.pi * v),
+            ],
+            axis=-1,
+        )
+
+    mesh = _Mesh()
+    x, y = outline(u_ring)
+    z0 = sole_bottom(x)
+    rings = [np.column_stack([x, y, z0 + frac * sole]) for frac in (0.0, 1.0)]
+    mesh.loft(np.stack(rings), cap_start=True, cap_end=True)
+    mesh.polyline(np.column_stack([x, y, z0 + 0.45 * sole]), closed=True)
+
+    v_levels = np.linspace(0.0, 1.0, 11)
+    mesh.loft(np.stack([upper(u_ring, v) for v in v_levels]))
+
+    # Toe cap: a curve across the front of the upper.
+    u = np.linspace(np.pi - 1.0, np.pi + 1.0, 33)
+    mesh.polyline(upper(u, 0.35 + 0.35 * np.cos(0.5 * (u - np.pi) * np.pi) ** 2))
+    # Quarter panel seams, one per side, from the throat down to the sole.
+    for side in (1, -1):
+        t = np.linspace(0.0, 1.0, 20)
+        f = 0.3 + 0.25 * t
+        u = np.arccos(1.0 - 2.0 * f)
+        u = u if side > 0 else 2.0 * np.pi - u
+        mesh.polyline(upper(u, 0.96 - 0.9 * t))
+    # Heel seam up the back.
+    mesh.polyline(upper(np.zeros(12), np.linspace(0.05, 1.0, 12)))
+    # Laces bridge the throat, a little above the rim.
+    for f in (0.36, 0.43, 0.5, 0.57):
+        u = math.acos(1.0 - 2.0 * f)
+        a, b = upper(np.array([u]), 1.0)[0], upper(np.array([2.0 * np.pi - u]), 1.0)[0]
+        t = np.linspace(0.0, 1.0, 9)[:, None]
+        bridge = a * (1 - t) + b * t
+        bridge[:, 2] += 0.06 * width * np.sin(np.pi * t[:, 0])
+        mesh.polyline(bridge)
+    return mesh
+
+
 @dataclass(frozen=True)
 class _KindSpec:
     build: object
@@ -422,6 +594,46 @@ _KINDS = {
             "shade_angle": 12.0,
         },
         -20.0,
+    ),
+    "chair": _KindSpec(
+        _chair,
+        {
+            "seat_width": 1.0,
+            "seat_depth": 0.92,
+            "seat_height": 1.0,
+            "back_height": 1.05,
+            "back_rake": 9.0,
+            "leg": 0.085,
+        },
+        {
+            "seat_width": 0.15,
+            "seat_depth": 0.12,
+            "seat_height": 0.15,
+            "back_height": 0.2,
+            "back_rake": 5.0,
+            "leg": 0.02,
+        },
+        28.0,
+    ),
+    "shoe": _KindSpec(
+        _shoe,
+        {
+            "length": 2.7,
+            "width": 1.0,
+            "collar_height": 0.95,
+            "toe_height": 0.42,
+            "sole": 0.2,
+            "toe_spring": 0.14,
+        },
+        {
+            "length": 0.25,
+            "width": 0.1,
+            "collar_height": 0.15,
+            "toe_height": 0.08,
+            "sole": 0.05,
+            "toe_spring": 0.06,
+        },
+        38.0,
     ),
 }
 
@@ -503,12 +715,19 @@ def _look_at(eye, target, roll):
     return rot, -rot @ eye
 
 
-def _cameras(vertex_sets, kind_azimuth, size, rng):
-    """Turntable arc of perspective cameras framing each variant in the image."""
+def _cameras(vertex_sets, kind_azimuth, size, rng, *, view_step=None):
+    """Turntable arc of perspective cameras framing each variant in the image.
+
+    With ``view_step`` (degrees) the cameras are those of
+    :func:`_turntable_cameras` instead; without it the random draws (and so
+    the images of a seed) are those of the original arc.
+    """
     n = len(vertex_sets)
     allv = np.concatenate(vertex_sets)
     lo, hi = allv.min(axis=0), allv.max(axis=0)
     radius = 0.5 * float(np.linalg.norm(hi - lo))
+    if view_step is not None:
+        return _turntable_cameras(vertex_sets, kind_azimuth, size, rng, view_step, radius)
     spread = rng.uniform(65.0, 85.0)
     azimuth = kind_azimuth + spread * np.linspace(0.0, 1.0, n) + rng.uniform(-3.0, 3.0, n)
     elevation = rng.uniform(15.0, 30.0, n)
@@ -535,6 +754,47 @@ def _cameras(vertex_sets, kind_azimuth, size, rng):
         eyes[i] = eye
         focal[i] = f
     return cams, eyes, focal
+
+
+def _turntable_cameras(vertex_sets, kind_azimuth, size, rng, view_step, radius):
+    """One camera orbiting the object at a fixed azimuth step.
+
+    Elevation, distance, focal length and principal point are drawn once and
+    shared by every view (a turntable: the object turns, the camera stays),
+    so the only change between views is the rotation by ``view_step``
+    degrees. The focal length frames the object in every view to the drawn
+    fill (72 to 82 percent of the image at most).
+    """
+    n = len(vertex_sets)
+    start = kind_azimuth + rng.uniform(-8.0, 8.0)
+    azimuth = start + view_step * np.arange(n)
+    elevation = math.radians(rng.uniform(15.0, 30.0))
+    distance = radius * rng.uniform(3.3, 3.9)
+    fill = rng.uniform(0.72, 0.82)
+    shift = rng.uniform(-0.02, 0.02, 2) * size
+    rots, ts, eyes, reach = [], [], np.empty((n, 3)), 0.0
+    for i, verts in enumerate(vertex_sets):
+        centre = 0.5 * (verts.min(axis=0) + verts.max(axis=0))
+        az = math.radians(azimuth[i])
+        eye = centre + distance * np.array(
+            [
+                math.cos(elevation) * math.cos(az),
+                math.cos(elevation) * math.sin(az),
+                math.sin(elevation),
+            ]
+        )
+        rot, t = _look_at(eye, centre, 0.0)
+        cam = verts @ rot.T + t
+        # The centre projects to the optical axis: frame the farthest point.
+        reach = max(reach, float(np.abs(cam[:, :2] / cam[:, 2:3]).max()))
+        rots.append(rot)
+        ts.append(t)
+        eyes[i] = eye
+    f = fill * 0.5 * size / reach
+    c = 0.5 * (size - 1) + shift
+    k = np.array([[f, 0.0, c[0]], [0.0, f, c[1]], [0.0, 0.0, 1.0]])
+    cams = np.stack([k @ np.column_stack([r, t]) for r, t in zip(rots, ts, strict=True)])
+    return cams, eyes, np.full(n, f)
 
 
 def _project(cam, points):
@@ -920,7 +1180,7 @@ class SyntheticSketches:
     Attributes
     ----------
     kind : str
-        One of :data:`SKETCH_KINDS`.
+        One of :data:`SKETCH_KINDS` or :data:`DEPTH_KINDS`.
     images : list of ndarray
         float32 (size, size) in [0, 1], dark ink on white paper (1.0).
     cameras : ndarray
@@ -1022,6 +1282,58 @@ class SyntheticSketches:
         pi = _project(self.cameras[i], self.points3d[i, keep])[0]
         pj = _project(self.cameras[j], self.points3d[j, keep])[0]
         return np.hstack([pi, pj]).astype(np.float32)
+
+    def smooth_warp_floor(self, i, j, *, fit=300, seed=0):
+        """Median end-point error of the best smooth 2D warp from view i to view j.
+
+        A thin-plate spline is fitted to ``fit`` ground-truth correspondences
+        (:meth:`correspondences`) drawn at random, and scored on the others:
+        strokes at different depths move differently between viewpoints, so
+        no smooth warp of the plane is exact, and this is a floor for any
+        smooth registration (issue 18).
+
+        Parameters
+        ----------
+        i, j : int
+            Two different view indices.
+        fit : int
+            Correspondences the spline interpolates, >= 3; at most half of
+            the pair's points are used for the fit, so that the other half
+            scores it.
+        seed : int
+            Seed of the choice of the fitted points.
+
+        Returns
+        -------
+        float
+            In pixels.
+
+        Raises
+        ------
+        InputError
+            Bad views or arguments, or fewer than 6 correspondences.
+
+        References
+        ----------
+        F. L. Bookstein, "Principal warps: thin-plate splines and the
+        decomposition of deformations", IEEE TPAMI 11(6), 1989.
+
+        Examples
+        --------
+        >>> data = synthetic_sketches("chair", views=2, size=128, view_step=10)
+        >>> data.smooth_warp_floor(0, 1) < data.registration_error()
+        True
+        """
+        fit = check_int(fit, "fit", low=3)
+        seed = check_int(seed, "seed", low=0)
+        c = self.correspondences(i, j).astype(np.float64)
+        if len(c) < 6:
+            raise InputError(
+                f"views {i} and {j} share {len(c)} ground-truth points; the floor needs 6"
+            )
+        fitted, held = _split_fit(c[:, :2], fit, seed)
+        moved = _thin_plate(c[fitted], c[held, :2])
+        return float(np.median(np.hypot(*(moved - c[held, 2:]).T)))
 
     def all_correspondences(self, *, max_points=None):
         """Return :meth:`correspondences` for every ordered pair ``i != j``.
@@ -1145,15 +1457,61 @@ class SyntheticSketches:
         return paths
 
 
+def _split_fit(xy, fit, seed, *, min_gap=1.0):
+    """Indices of ``min(fit, n // 2)`` points of ``xy`` drawn at random, and of the rest.
+
+    Points closer than ``min_gap`` pixels to one already drawn are passed
+    over (they stay among the scored ones): two strokes at different depths
+    crossing in the image would give the spline two targets at one place.
+    """
+    from scipy.spatial import cKDTree
+
+    n = len(xy)
+    order = np.random.default_rng(seed).permutation(n)
+    k = min(fit, n // 2)
+    tree = cKDTree(xy)
+    taken = np.zeros(n, bool)
+    blocked = np.zeros(n, bool)
+    count = 0
+    for idx in order.tolist():
+        if count == k:
+            break
+        if blocked[idx]:
+            continue
+        taken[idx] = True
+        count += 1
+        blocked[tree.query_ball_point(xy[idx], min_gap)] = True
+    return np.flatnonzero(taken), np.flatnonzero(~taken)
+
+
+def _thin_plate(pairs, xy):
+    """Where the thin-plate spline through ``pairs`` (K, 4) sends the points ``xy``."""
+    from scipy.interpolate import RBFInterpolator
+
+    tps = RBFInterpolator(pairs[:, :2], pairs[:, 2:] - pairs[:, :2], kernel="thin_plate_spline")
+    return xy + tps(xy)
+
+
 def synthetic_sketches(
-    kind="mug", views=6, *, seed=0, size=512, variation=0.0, hatching=True, style=1.0
+    kind="mug",
+    views=6,
+    *,
+    seed=0,
+    size=512,
+    variation=0.0,
+    hatching=True,
+    style=1.0,
+    view_step=None,
 ):
     """Draw sketches of a parametric object from several viewpoints.
 
-    The object (a mug, a car or a lamp) is a simple mesh built in numpy. The
-    cameras follow a turntable arc (65 to 85 degrees of azimuth across the
-    views, elevation 15 to 30 degrees, a little jitter), each framing the
-    object to about 72 to 82 percent of the image. Each view draws the
+    The object (a mug, a car, a lamp, a chair or a shoe) is a simple mesh
+    built in numpy. The cameras follow a turntable arc (65 to 85 degrees of
+    azimuth across the views, elevation 15 to 30 degrees, a little jitter),
+    each framing the object to about 72 to 82 percent of the image; with
+    ``view_step`` one camera orbits the object instead, ``view_step``
+    degrees of azimuth from one view to the next, at one elevation, distance
+    and focal length. Each view draws the
     silhouette, crease (dihedral angle above :data:`CREASE_ANGLE`), boundary
     and marking lines that a z-buffer finds unoccluded, as wobbly,
     overshooting, sometimes doubled strokes of varying pressure, plus a few
@@ -1170,8 +1528,8 @@ def synthetic_sketches(
 
     Parameters
     ----------
-    kind : {"mug", "car", "lamp"}
-        The object.
+    kind : {"mug", "car", "lamp", "chair", "shoe"}
+        The object: one of :data:`SKETCH_KINDS` or :data:`DEPTH_KINDS`.
     views : int
         Number of views, 2 to 40.
     seed : int
@@ -1191,6 +1549,11 @@ def synthetic_sketches(
     style : float
         Sketchiness, >= 0: scales wobble, overshoot, doubled strokes and
         pressure changes. 0 draws clean lines.
+    view_step : float, optional
+        Azimuth step between consecutive views in degrees, 5 to 40 (nearby
+        viewpoints, where registration matters most). None keeps the random
+        65 to 85 degree arc across all views, and with it the images that a
+        seed gave before.
 
     Returns
     -------
@@ -1217,7 +1580,7 @@ def synthetic_sketches(
     >>> pairs.shape[1], pairs.dtype
     (4, dtype('float32'))
     """
-    kind = check_choice(kind, "kind", SKETCH_KINDS)
+    kind = check_choice(kind, "kind", SKETCH_KINDS + DEPTH_KINDS)
     views = check_int(views, "views", low=2, high=40)
     seed = check_int(seed, "seed", low=0)
     size = check_int(size, "size", low=64, high=4096)
@@ -1225,6 +1588,8 @@ def synthetic_sketches(
     style = check_number(style, "style", low=0.0)
     if not isinstance(hatching, bool | np.bool_):
         raise InputError(f"hatching must be True or False, got {hatching!r}")
+    if view_step is not None:
+        view_step = check_number(view_step, "view_step", low=5.0, high=40.0)
 
     spec = _KINDS[kind]
     root = np.random.default_rng(seed)
@@ -1247,7 +1612,7 @@ def synthetic_sketches(
     # for every variant (the builders never change counts).
     topo = _Topology(*spec.build(spec.params).arrays())
 
-    cameras, eyes, focal = _cameras(vsets, spec.azimuth, size, camera_rng)
+    cameras, eyes, focal = _cameras(vsets, spec.azimuth, size, camera_rng, view_step=view_step)
     silhouettes = np.stack([topo.silhouettes(v, e) for v, e in zip(vsets, eyes, strict=True)])
     fixed = (topo.flags & (_CREASE | _BOUNDARY | _MARKING)) != 0
     candidate = np.flatnonzero(fixed | silhouettes.any(axis=0))
