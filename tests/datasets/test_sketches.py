@@ -7,7 +7,13 @@ import cv2
 import numpy as np
 import pytest
 
-from sketchsoup_nb.datasets import SKETCH_KINDS, SyntheticSketches, _sketches, synthetic_sketches
+from sketchsoup_nb.datasets import (
+    DEPTH_KINDS,
+    SKETCH_KINDS,
+    SyntheticSketches,
+    _sketches,
+    synthetic_sketches,
+)
 from sketchsoup_nb.errors import InputError
 
 VIEWS = 4
@@ -250,3 +256,141 @@ def test_registration_error_is_the_median_over_pairs_of_the_endpoint_error():
         data.registration_error(Shifted())
     with pytest.raises(InputError, match="SketchSpace, a callable"):
         data.registration_error("space.npz")
+
+
+# -- issue 18: nearby viewpoints, objects with depth, the smooth-warp floor -------------------
+
+ALL_KINDS = SKETCH_KINDS + DEPTH_KINDS
+
+
+@cache
+def turntable(kind, step, size=256, seed=0):
+    """Three views ``step`` degrees apart (read only)."""
+    return synthetic_sketches(kind, views=3, size=size, view_step=step, seed=seed)
+
+
+def test_depth_kinds_are_valid_kinds_outside_the_sample_kinds():
+    # The samples and the demo iterate SKETCH_KINDS: their output stays as it was.
+    assert SKETCH_KINDS == ("mug", "car", "lamp")
+    assert DEPTH_KINDS == ("chair", "shoe")
+    with pytest.raises(InputError) as info:
+        synthetic_sketches("boat")
+    assert all(repr(k) in str(info.value) for k in ALL_KINDS)
+
+
+@pytest.mark.parametrize("kind", ["chair", "shoe", "car"])
+def test_view_step_displacement_grows_with_the_step(kind):
+    moved = [turntable(kind, step).registration_error() for step in (5, 15, 30)]
+    assert moved[0] > 1.0
+    assert moved[0] < moved[1] < moved[2]
+    # A turntable: two steps move about twice as much as one.
+    data = turntable(kind, 15)
+    one, two = (
+        np.median(np.hypot(*(c[:, :2] - c[:, 2:]).T))
+        for c in (data.correspondences(0, 1), data.correspondences(0, 2))
+    )
+    assert 1.5 * one < two < 2.5 * one
+
+
+def test_view_step_cameras_share_elevation_distance_and_focal_length():
+    data = turntable("chair", 20)
+    centre = 0.5 * (data.points3d[0].min(axis=0) + data.points3d[0].max(axis=0))
+    eyes = []
+    for cam in data.cameras:
+        # The camera centre is the null vector of P.
+        _, _, vt = np.linalg.svd(cam)
+        eyes.append(vt[-1, :3] / vt[-1, 3])
+    rel = np.array(eyes) - centre
+    elevation = np.degrees(np.arctan2(rel[:, 2], np.hypot(rel[:, 0], rel[:, 1])))
+    azimuth = np.degrees(np.arctan2(rel[:, 1], rel[:, 0]))
+    distance = np.linalg.norm(rel, axis=1)
+    assert np.ptp(elevation) < 1e-6 and np.ptp(distance) < 1e-6 * distance[0]
+    np.testing.assert_allclose(np.diff(azimuth), 20.0, atol=0.5)
+
+
+@pytest.mark.parametrize("kind", ALL_KINDS)
+def test_view_step_ground_truth_lies_on_ink_in_both_views(kind):
+    data = turntable(kind, 15, seed=2)
+    for i, j in [(0, 1), (0, 2)]:
+        c = data.correspondences(i, j)
+        assert len(c) >= 300
+        hit = dark_near(data.images[i], c[:, :2], radius=2) & dark_near(
+            data.images[j], c[:, 2:], radius=2
+        )
+        assert hit.mean() >= 0.99, (i, j, hit.mean())
+
+
+def test_view_step_none_keeps_the_arc_and_a_step_changes_it():
+    arc = synthetic_sketches("mug", views=3, size=128, seed=4)
+    again = synthetic_sketches("mug", views=3, size=128, seed=4, view_step=None)
+    for a, b in zip(arc.images, again.images, strict=True):
+        assert np.array_equal(a, b)
+    stepped = synthetic_sketches("mug", views=3, size=128, seed=4, view_step=10)
+    assert stepped.registration_error() < 0.5 * arc.registration_error()
+
+
+@pytest.mark.parametrize("kind", ["chair", "shoe", "mug"])
+def test_smooth_warp_floor_is_below_identity_and_the_spline_fits_its_points(kind):
+    data = turntable(kind, 20)
+    floor = data.smooth_warp_floor(0, 1)
+    assert 0.0 <= floor < 0.25 * data.registration_error()
+    assert data.smooth_warp_floor(0, 1) == floor  # deterministic for a seed
+    c = data.correspondences(0, 1).astype(np.float64)
+    fitted, held = _sketches._split_fit(c[:, :2], 300, 0)
+    assert len(fitted) == 300 and len(held) == len(c) - 300
+    np.testing.assert_allclose(
+        _sketches._thin_plate(c[fitted], c[fitted, :2]), c[fitted, 2:], atol=1e-3
+    )
+    # Fewer fitted points leave a larger error on the others.
+    assert data.smooth_warp_floor(0, 1, fit=20) > floor
+
+
+def test_smooth_warp_floor_of_a_pure_shift_is_zero():
+    data = turntable("chair", 10)
+    c = data.correspondences(0, 1).astype(np.float64)
+    c[:, 2:] = c[:, :2] + [3.0, -2.0]
+    fitted, held = _sketches._split_fit(c[:, :2], 50, 1)
+    np.testing.assert_allclose(
+        _sketches._thin_plate(c[fitted], c[held, :2]), c[held, 2:], atol=1e-6
+    )
+
+
+@pytest.mark.parametrize("size", [128, 512])
+@pytest.mark.parametrize("kind", DEPTH_KINDS)
+def test_chair_and_shoe_render_with_ink_and_ground_truth(kind, size):
+    data = make(kind, size)
+    for image in data.images:
+        assert image.shape == (size, size) and image.max() == 1.0
+        assert 0.005 <= float((image < 0.5).mean()) <= 0.25
+    for i, j in [(0, 1), (1, 2)]:
+        c = data.correspondences(i, j)
+        assert len(c) >= 100
+        hit = dark_near(data.images[i], c[:, :2]) & dark_near(data.images[j], c[:, 2:])
+        assert hit.mean() >= 0.9, (i, j, hit.mean())
+
+
+def test_chair_lines_are_all_creases_and_the_shoe_has_silhouettes():
+    chair, shoe = make("chair", 128), make("shoe", 128)
+    assert chair.creases[chair.visible.any(axis=0)].all()  # boxes only
+    assert (shoe.visible & ~shoe.creases).any()  # the smooth upper and sole walls
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"view_step": 4.9}, "view_step"),
+        ({"view_step": 41}, "view_step"),
+        ({"view_step": "10"}, "view_step"),
+    ],
+)
+def test_bad_view_step_raises_input_error_naming_it(kwargs, name):
+    with pytest.raises(InputError, match=name):
+        synthetic_sketches("chair", views=2, size=64, **kwargs)
+
+
+def test_bad_floor_arguments_raise_input_error():
+    data = turntable("chair", 10)
+    with pytest.raises(InputError, match="fit"):
+        data.smooth_warp_floor(0, 1, fit=2)
+    with pytest.raises(InputError, match="different"):
+        data.smooth_warp_floor(1, 1)

@@ -1,0 +1,287 @@
+"""Registration across nearby viewpoints against optical flow and the smooth-warp floor (issue 18).
+
+For view steps of 10, 20 and 30 degrees, each of 8 objects (chair, shoe, car
+and mug, seeds 0 and 1) is drawn by ``ss.datasets.synthetic_sketches(kind,
+views=3, size=256, view_step=step)``: a camera orbiting the object, views at
+azimuth 0, step and 2 * step. For the pair (0, 1) the median end-point error
+at the ground-truth correspondences (every crease, boundary and marking point
+drawn in both views) of
+
+* identity (no registration),
+* DIS optical flow (``cv2.DISOpticalFlow_create(PRESET_MEDIUM)``) on the
+  inverted sketches (ink bright, paper dark), ``calc(view 0, view 1)``:
+  view 0 at x matches view 1 at x + flow(x), the forward field of view 0
+  onto view 1 that ``SyntheticSketches.registration_error`` takes,
+* DeepFlow (``cv2.optflow.createOptFlow_DeepFlow``, opencv-contrib), same
+  convention,
+* ours: ``ss.register`` on the pair, default settings, timed,
+* the smooth-warp floor: ``SyntheticSketches.smooth_warp_floor(0, 1)``, a
+  thin-plate spline through 300 ground-truth correspondences scored on the
+  others (no smooth warp of the plane does better);
+
+then three views: the outer pair (0, 2), two steps apart, registered with
+the in-between view (``ss.register`` on the three) against the pair alone.
+Per object the error is the median over the pair's points; a table cell is
+the median over the objects. Targets (issue 18): ours <= 1.5 x the floor and
+<= 0.7 x the better of DIS and DeepFlow at every step; the three-view outer
+pair below the pair alone.
+
+    python benchmarks/multiview.py [--quick] [--write]
+
+Figures ``benchmarks/multiview_<step>.png``: per object, view 0's strokes
+moved by our warp (top row) and by DIS (bottom row) over view 1 (blue), the
+ground-truth points where the warp puts them, coloured by their error.
+"""
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+import sketchsoup_nb as ss
+from sketchsoup_nb.datasets import endpoint_error, synthetic_sketches
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+STEPS = (10, 20, 30)
+OBJECTS = [(k, s) for s in (0, 1) for k in ("chair", "shoe", "car", "mug")]
+QUICK_OBJECTS = [("chair", 0), ("shoe", 0)]
+SIZE = 256
+#: Error (px) at which the figure's colour scale saturates.
+CAP = 10.0
+METHODS = ("identity", "DIS", "DeepFlow", "ours", "floor")
+
+
+def _inverted(image):
+    return np.rint(255.0 * (1.0 - np.clip(image, 0.0, 1.0))).astype(np.uint8)
+
+
+_DIS = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
+
+
+def dis_flow(a, b):
+    """Forward field of sketch a onto sketch b: a(x) ~ b(x + flow(x))."""
+    return _DIS.calc(_inverted(a), _inverted(b), None)
+
+
+def _deepflow():
+    optflow = getattr(cv2, "optflow", None)
+    return optflow.createOptFlow_DeepFlow() if optflow is not None else None
+
+
+_DEEP = _deepflow()
+
+
+def deep_flow(a, b):
+    """DeepFlow's forward field of a onto b, or None without opencv-contrib."""
+    if _DEEP is None:
+        return None
+    return _DEEP.calc(_inverted(a), _inverted(b), None)
+
+
+def _check_convention():
+    """DIS on a known shift: the field must point from view 0 to view 1."""
+    data = synthetic_sketches("chair", views=2, size=SIZE, seed=0)
+    a = data.images[0]
+    b = np.roll(a, (3, 5), axis=(0, 1))  # moved 5 px right, 3 px down
+    ink = a < 0.5
+    for name, fn in (("DIS", dis_flow), ("DeepFlow", deep_flow)):
+        field = fn(a, b)
+        if field is None:
+            continue
+        move = np.median(field[ink], axis=0)
+        if not np.allclose(move, (5.0, 3.0), atol=0.5):
+            raise AssertionError(f"{name} field convention: median move {move}, expected (5, 3)")
+
+
+def pair_errors(field, c):
+    """Per-point end-point errors of a forward field at correspondences c (K, 4)."""
+    h, w = field.shape[:2]
+    q = np.clip(np.rint(c[:, :2]).astype(np.int64), 0, [w - 1, h - 1])
+    moved = c[:, :2] + field[q[:, 1], q[:, 0]]
+    return moved, np.hypot(*(moved - c[:, 2:]).T)
+
+
+def run_object(kind, seed, step):
+    """Errors of every method on one object's pair (0, 1) and its outer pair (0, 2)."""
+    data = synthetic_sketches(kind, views=3, size=SIZE, view_step=step, seed=seed)
+    im = data.images
+    c01 = data.correspondences(0, 1)
+    c02 = data.correspondences(0, 2)
+    zero = np.zeros(im[0].shape + (2,), np.float32)
+    fields = {"identity": zero, "DIS": dis_flow(im[0], im[1])}
+    deep = deep_flow(im[0], im[1])
+    if deep is not None:
+        fields["DeepFlow"] = deep
+    t0 = time.perf_counter()
+    pair = ss.register([im[0], im[1]])
+    seconds = time.perf_counter() - t0
+    fields["ours"] = pair.warp_field(0, 1)
+    errs = {name: endpoint_error(f, c01[:, :2], c01[:, 2:]) for name, f in fields.items()}
+    errs["floor"] = data.smooth_warp_floor(0, 1)
+    errs["floor (60 fitted)"] = data.smooth_warp_floor(0, 1, fit=60)
+    three = ss.register(im)
+    alone = ss.register([im[0], im[2]])
+    errs["outer, three views"] = endpoint_error(three.warp_field(0, 2), c02[:, :2], c02[:, 2:])
+    errs["outer, pair alone"] = endpoint_error(alone.warp_field(0, 1), c02[:, :2], c02[:, 2:])
+    errs["outer identity"] = endpoint_error(zero, c02[:, :2], c02[:, 2:])
+    panels = {name: (fields[name], *pair_errors(fields[name], c01)) for name in ("ours", "DIS")}
+    return errs, seconds, (data, panels)
+
+
+def _splat(image, field):
+    """Ink pixels of image, moved by the forward field (a mask of where they land)."""
+    h, w = image.shape
+    ys, xs = np.nonzero(image < 0.6)
+    tx = np.rint(xs + field[ys, xs, 0]).astype(np.int64)
+    ty = np.rint(ys + field[ys, xs, 1]).astype(np.int64)
+    ok = (tx >= 0) & (tx < w) & (ty >= 0) & (ty < h)
+    mask = np.zeros((h, w), bool)
+    mask[ty[ok], tx[ok]] = True
+    return mask
+
+
+def _crop(data, margin=10):
+    """Rows and columns of the ink of both views, with a margin."""
+    ink = (data.images[0] < 0.6) | (data.images[1] < 0.6)
+    ys, xs = np.nonzero(ink)
+    h, w = ink.shape
+    y0, y1 = max(0, ys.min() - margin), min(h, ys.max() + margin + 1)
+    x0, x1 = max(0, xs.min() - margin), min(w, xs.max() + margin + 1)
+    return y0, y1, x0, x1
+
+
+def figure(step, objects, path):
+    """One row per method (ours, DIS), one column per object; see the module docstring."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cols = len(objects)
+    fig, axes = plt.subplots(2, cols, figsize=(3.4 * cols + 1.0, 7.4), squeeze=False)
+    scatter = None
+    for col, (label, (data, panels)) in enumerate(objects):
+        target = data.images[1]
+        y0, y1, x0, x1 = _crop(data)
+        for row, name in enumerate(("ours", "DIS")):
+            field, moved, err = panels[name]
+            rgb = np.ones(target.shape + (3,), np.float32)
+            # View 1 in light blue, view 0's ink where the warp puts it in grey.
+            rgb -= (1.0 - target)[..., None] * np.array([0.5, 0.3, 0.0], np.float32)
+            rgb[_splat(data.images[0], field)] = (0.55, 0.55, 0.55)
+            ax = axes[row, col]
+            ax.imshow(np.clip(rgb, 0, 1), interpolation="nearest")
+            scatter = ax.scatter(
+                moved[:, 0],
+                moved[:, 1],
+                c=np.minimum(err, CAP),
+                s=2.0,
+                cmap="RdYlGn_r",
+                vmin=0.0,
+                vmax=CAP,
+                linewidths=0,
+            )
+            ax.set_xlim(x0 - 0.5, x1 - 0.5)
+            ax.set_ylim(y1 - 0.5, y0 - 0.5)
+            ax.set_title(f"{name}: {label}, median {np.median(err):.2f} px", fontsize=9)
+            ax.set_axis_off()
+    fig.suptitle(
+        f"view step {step} deg: view 0 moved onto view 1 (blue) by ours (top) and DIS "
+        f"(bottom);\nground-truth points where the warp puts them, coloured by end-point "
+        f"error (px, capped at {CAP:g}); grey: the rest of view 0's ink",
+        fontsize=10,
+    )
+    fig.colorbar(scatter, ax=axes, shrink=0.6, pad=0.01)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="2 objects per step instead of 8")
+    ap.add_argument("--write", action="store_true", help="put the table in RESULTS.md")
+    ap.add_argument("--steps", type=int, nargs="+", default=list(STEPS))
+    args = ap.parse_args(argv)
+    _check_convention()
+    objects = QUICK_OBJECTS if args.quick else OBJECTS
+    methods = [m for m in METHODS if m != "DeepFlow" or _DEEP is not None]
+    head = (
+        "| step | " + " | ".join(methods) + " | ours / floor | ours / best flow "
+        "| floor, 60 fitted | outer: identity | outer: 3 views | outer: pair alone "
+        "| 3 views / pair | ours s/pair |"
+    )
+    lines = [head, "|---|" + "---|" * (len(methods) + 8)]
+    print(lines[0], flush=True)
+    per_object = []
+    for step in args.steps:
+        rows, seconds, shown = [], [], []
+        for kind, seed in objects:
+            errs, sec, panel = run_object(kind, seed, step)
+            rows.append(errs)
+            seconds.append(sec)
+            shown.append((f"{kind} {seed}", panel))
+            per_object.append(
+                f"| {step} | {kind} {seed} | "
+                + " | ".join(f"{errs[m]:.2f}" for m in methods)
+                + f" | {errs['outer, three views']:.2f} | {errs['outer, pair alone']:.2f} |"
+            )
+            print("   ", per_object[-1], flush=True)
+        med = {k: float(np.median([r[k] for r in rows])) for k in rows[0]}
+        best_flow = min(med[m] for m in ("DIS", "DeepFlow") if m in med)
+        cells = " | ".join(f"{med[m]:.2f}" for m in methods)
+        lines.append(
+            f"| {step} deg | {cells} | {med['ours'] / max(med['floor'], 1e-9):.1f} "
+            f"| {med['ours'] / best_flow:.2f} | {med['floor (60 fitted)']:.2f} "
+            f"| {med['outer identity']:.2f} | {med['outer, three views']:.2f} "
+            f"| {med['outer, pair alone']:.2f} "
+            f"| {med['outer, three views'] / med['outer, pair alone']:.2f} "
+            f"| {np.median(seconds):.1f} |"
+        )
+        print(lines[-1], flush=True)
+        figure(step, shown, ROOT / "benchmarks" / f"multiview_{step}.png")
+    print("\n".join(lines))
+    if args.write:
+        from registration import _write_section
+
+        command = "python benchmarks/multiview.py" + (" --quick" if args.quick else "")
+        names = ", ".join(f"{k} {s}" for k, s in objects)
+        text = "\n".join(
+            [
+                "## multiview (issue 18)",
+                "",
+                f"`PYTHONPATH=$PWD {command} --write` ({time.strftime('%Y-%m-%d')}, 2 cores). "
+                f"{len(objects)} objects per step ({names}), "
+                f"`synthetic_sketches(kind, views=3, size={SIZE}, view_step=step, seed=seed)`. "
+                "Median over the objects of the median end-point error (px) at the ground-truth "
+                "correspondences of the pair (0, 1), one step apart; 'floor' is "
+                "`smooth_warp_floor(0, 1)` (thin-plate spline through 300 ground-truth points, "
+                "scored on the others), 'floor, 60 fitted' the same through 60. Outer: the pair "
+                "(0, 2), two steps apart, registered with the view between (`ss.register` on "
+                "the three) or alone. DIS and DeepFlow run on the inverted sketches, "
+                "`calc(view 0, view 1)` as the forward field of view 0 onto view 1. "
+                "Targets: ours / floor <= 1.5 and ours / best flow <= 0.7 at every step; "
+                "3 views / pair < 1.",
+                "",
+                *lines,
+                "",
+                "Per object (columns as above, then outer: 3 views, outer: pair alone):",
+                "",
+                "| step | object | " + " | ".join(methods) + " | outer 3 views | outer alone |",
+                "|---|---|" + "---|" * (len(methods) + 2),
+                *per_object,
+                "",
+                *[f"![view step {s} deg](multiview_{s}.png)" for s in args.steps],
+                "",
+            ]
+        )
+        _write_section(ROOT / "benchmarks" / "RESULTS.md", "multiview (issue 18)", text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
