@@ -15,6 +15,9 @@ drawn in both views) of
 * DeepFlow (``cv2.optflow.createOptFlow_DeepFlow``, opencv-contrib), same
   convention,
 * ours: ``ss.register`` on the pair, default settings, timed,
+* off-curve: for ours and DIS, how far the moved points land from the
+  nearest true point of view 1 (what is left when sliding along the curves
+  is forgiven),
 * the smooth-warp floor: ``SyntheticSketches.smooth_warp_floor(0, 1)``, a
   thin-plate spline through 300 ground-truth correspondences scored on the
   others (no smooth warp of the plane does better);
@@ -111,6 +114,18 @@ def pair_errors(field, c):
     return moved, np.hypot(*(moved - c[:, 2:]).T)
 
 
+def off_curve(field, c):
+    """Median distance from each moved point to the nearest true point of the other view.
+
+    The part of the end-point error that moves a point off the drawn curves;
+    the rest slides points along them (which ink alone can hardly show).
+    """
+    from scipy.spatial import cKDTree
+
+    moved, _ = pair_errors(field, c)
+    return float(np.median(cKDTree(c[:, 2:]).query(moved)[0]))
+
+
 def run_object(kind, seed, step):
     """Errors of every method on one object's pair (0, 1) and its outer pair (0, 2)."""
     data = synthetic_sketches(kind, views=3, size=SIZE, view_step=step, seed=seed)
@@ -127,6 +142,8 @@ def run_object(kind, seed, step):
     seconds = time.perf_counter() - t0
     fields["ours"] = pair.warp_field(0, 1)
     errs = {name: endpoint_error(f, c01[:, :2], c01[:, 2:]) for name, f in fields.items()}
+    for name in ("ours", "DIS"):
+        errs[f"{name} off-curve"] = off_curve(fields[name], c01)
     errs["floor"] = data.smooth_warp_floor(0, 1)
     errs["floor (60 fitted)"] = data.smooth_warp_floor(0, 1, fit=60)
     three = ss.register(im)
@@ -225,10 +242,10 @@ def main(argv=None):
     methods = [m for m in METHODS if m != "DeepFlow" or _DEEP is not None]
     head = (
         "| step | " + " | ".join(methods) + " | ours / floor | ours / best flow "
-        "| floor, 60 fitted | outer: identity | outer: 3 views | outer: pair alone "
-        "| 3 views / pair | ours s/pair |"
+        "| floor, 60 fitted | ours off-curve | DIS off-curve | outer: identity "
+        "| outer: 3 views | outer: pair alone | 3 views / pair | ours s/pair |"
     )
-    lines = [head, "|---|" + "---|" * (len(methods) + 8)]
+    lines = [head, "|---|" + "---|" * (len(methods) + 10)]
     print(lines[0], flush=True)
     per_object = []
     for step in args.steps:
@@ -250,6 +267,7 @@ def main(argv=None):
         lines.append(
             f"| {step} deg | {cells} | {med['ours'] / max(med['floor'], 1e-9):.1f} "
             f"| {med['ours'] / best_flow:.2f} | {med['floor (60 fitted)']:.2f} "
+            f"| {med['ours off-curve']:.2f} | {med['DIS off-curve']:.2f} "
             f"| {med['outer identity']:.2f} | {med['outer, three views']:.2f} "
             f"| {med['outer, pair alone']:.2f} "
             f"| {med['outer, three views'] / med['outer, pair alone']:.2f} "
@@ -275,7 +293,10 @@ def main(argv=None):
                 "`smooth_warp_floor(0, 1)` (thin-plate spline through 300 ground-truth points, "
                 "scored on the others), 'floor, 60 fitted' the same through 60. Outer: the pair "
                 "(0, 2), two steps apart, registered with the view between (`ss.register` on "
-                "the three) or alone. DIS and DeepFlow run on the inverted sketches, "
+                "the three) or alone. Off-curve: the median distance from a moved point to the "
+                "nearest true point of view 1, the part of the error that leaves the drawn "
+                "curves (the rest slides points along them). DIS and DeepFlow run on the "
+                "inverted sketches, "
                 "`calc(view 0, view 1)` as the forward field of view 0 onto view 1. "
                 "Targets: ours / floor <= 1.5 and ours / best flow <= 0.7 at every step; "
                 "3 views / pair < 1. The floor is far below the issue's on hand-drawn 3D "

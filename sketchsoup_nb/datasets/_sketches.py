@@ -1,12 +1,14 @@
 """Generated multi-view design sketches of a parametric object, with ground truth.
 
-A simple parametric mesh (a mug, a car or a lamp) is seen from a turntable
-arc of perspective cameras. In each view the drawn lines are the mesh's
-silhouette, crease and boundary edges plus a few surface markings (windows,
-wheel rims, a lamp cord), with hidden lines removed by a small software
-z-buffer. The lines are then drawn the way a designer sketches: wobbly,
-overshooting, sometimes doubled strokes of varying pressure, and a few
-patches of hatching in shaded regions.
+A simple parametric mesh (a mug, a car or a lamp; a chair or a shoe, whose
+parts lie at many depths) is seen from a turntable arc of perspective
+cameras, or from one camera orbiting it at a chosen azimuth step. In each
+view the drawn lines are the mesh's silhouette, crease and boundary edges
+plus a few surface markings (windows, wheel rims, a lamp cord, shoe seams
+and laces), with hidden lines removed by a small software z-buffer. The
+lines are then drawn the way a designer sketches: wobbly, overshooting,
+sometimes doubled strokes of varying pressure, and a few patches of
+hatching in shaded regions.
 
 Every drawn 3D edge is sampled at fixed parametric positions, so the same
 point index is the same point on the object in every view (and in every
