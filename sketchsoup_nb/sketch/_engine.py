@@ -44,7 +44,7 @@ from ..errors import FormatError, InputError
 from ._cycles import MAX_SKETCHES, all_confirmations, improve, scores_from
 from ._match import match_points, patch_descriptors, shape_contexts
 from ._preprocess import PAPER_SIZE, preprocess
-from ._refine import image_energy, ink_pyramid, refine_dense
+from ._refine import FLOWS, flow_field, image_energy, ink_pyramid, refine_dense, sample_field
 from ._warp import DenseInterpolator, MeshWarper, build_mesh, fit_points
 
 __all__ = [
@@ -99,6 +99,8 @@ MISSING_IN_OLD_FILES = {
     # applied too; register() itself always wrote 30 and 0.005 since then.
     "refine_relax": 1.0,
     "refine_damping": 0.5,
+    # Files from before the optical-flow start (issue 18): none.
+    "flow_start": "none",
 }
 
 
@@ -114,6 +116,16 @@ def _flag(value, name):
     if not isinstance(value, bool | np.bool_):
         raise InputError(f"{name} must be True or False, got {value!r}")
     return bool(value)
+
+
+def _choice(choices):
+    def check(value, name):
+        if not isinstance(value, str) or value not in choices:
+            told = ", ".join(map(repr, choices))
+            raise InputError(f"{name} must be one of {told}, got {value!r}")
+        return value
+
+    return check
 
 
 def _sigmas(value, name):
@@ -190,6 +202,12 @@ class RegistrationParams:
     refine_damping : float
         Levenberg-Marquardt damping of each Gauss-Newton step, as a fraction
         of the mean diagonal of the image term.
+    flow_start : {"none", "dis", "deepflow"}
+        Also refine every pair from the dense optical flow between the two
+        filtered sketches (DIS or DeepFlow, sampled at the mesh vertices),
+        beside the match-warp result, and keep the start that ends with the
+        lower image misalignment. "none" (the default) is the pipeline
+        without it.
 
     Raises
     ------
@@ -233,6 +251,7 @@ class RegistrationParams:
     refine_from_identity: bool = True
     refine_relax: float = 30.0
     refine_damping: float = 0.005
+    flow_start: str = "none"
 
     def __post_init__(self):
         for f in fields(self):
@@ -331,6 +350,7 @@ _CHECKS = {
     "prealign": _flag,
     "refine_from_identity": _flag,
     "refine_sigmas": _sigmas,
+    "flow_start": _choice(FLOWS),
 }
 
 
@@ -954,6 +974,10 @@ class Engine:
         confirmed = float((sc[matched] >= HIGH_QUALITY).mean()) if matched.any() else 0.0
         if p.refine_from_identity and confirmed < 0.5:
             starts.append((self.meshes[i].vertices.copy(), 0))
+        if p.flow_start != "none":
+            flow = flow_field(self.filtered[i], self.filtered[j], p.flow_start)
+            rest = self.meshes[i].vertices
+            starts.append((rest + sample_field(flow, rest), 0))
         if fx is not None:
             # With user points, also the smooth map of the clicks alone
             # (fit_points), refined from the second level on: the clicks

@@ -320,3 +320,111 @@ def image_energy(interp, warped, level_i, level_j, *, support=0.05, c=0.15):
     val = _sample(ink_j, pos[:, 0].astype(np.float32), pos[:, 1].astype(np.float32))
     r = val - ink_i.ravel()[flat]
     return float(np.mean(np.log1p((r / c) ** 2)))
+
+
+def chain_energy(fields, level_first, level_last, *, support=0.05, c=0.15):
+    """:func:`image_energy` of a chain of dense warps, composed at the ink of the first sketch.
+
+    The ink pixels p of the first sketch are carried through each warp in
+    turn (``x <- x + field(x)``, sampled bilinearly), then the ink of the
+    last sketch is read where they land: the robust misalignment of the
+    composed warp, without building its dense field.
+
+    Parameters
+    ----------
+    fields : sequence of float32 (H, W, 2)
+        Forward displacements ``W(p) - p`` of each step, first to last
+        (one field: the direct warp).
+    level_first, level_last : (ink, gx, gy)
+        :func:`ink_pyramid` levels of the first and the last sketch.
+    support, c : float
+        As for :func:`image_energy`.
+
+    Returns
+    -------
+    float
+        The mean Cauchy loss ``log(1 + (r / c)^2)``; 0 when the first sketch
+        has no ink above ``support``.
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, section 3.4 and figure 10 (far
+       pairs registered through in-between sketches).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> img = np.ones((32, 32), np.float32)
+    >>> img[16, 4:28] = 0.0
+    >>> level = ink_pyramid(img, [1.0])[0]
+    >>> still = np.zeros((32, 32, 2), np.float32)
+    >>> chain_energy([still, still], level, level)
+    0.0
+    """
+    ink_i, ink_j = level_first[0], level_last[0]
+    flat = np.flatnonzero(ink_i.ravel() > support)
+    if len(flat) == 0:
+        return 0.0
+    w = ink_i.shape[1]
+    x = (flat % w).astype(np.float32)
+    y = (flat // w).astype(np.float32)
+    for f in fields:
+        fx = _sample(np.ascontiguousarray(f[..., 0]), x, y)
+        fy = _sample(np.ascontiguousarray(f[..., 1]), x, y)
+        x, y = x + fx, y + fy
+    r = _sample(ink_j, x, y) - ink_i.ravel()[flat]
+    return float(np.mean(np.log1p((r / c) ** 2)))
+
+
+#: The optical flows :func:`flow_field` computes (``RegistrationParams.flow_start``).
+FLOWS = ("none", "dis", "deepflow")
+
+
+def flow_field(filtered_i, filtered_j, method):
+    """Dense optical flow from one filtered sketch to another, as a warp start.
+
+    Parameters
+    ----------
+    filtered_i, filtered_j : float (H, W) in [0, 1]
+        The filtered sketches (dark ink on white).
+    method : {"dis", "deepflow"}
+        OpenCV's DIS flow (medium preset) or DeepFlow (opencv-contrib).
+
+    Returns
+    -------
+    float32 (H, W, 2)
+        Forward displacement of every pixel of i into j.
+
+    References
+    ----------
+    .. [1] T. Kroeger, R. Timofte, D. Dai, L. Van Gool, "Fast Optical Flow
+       using Dense Inverse Search", ECCV 2016.
+    .. [2] P. Weinzaepfel, J. Revaud, Z. Harchaoui, C. Schmid, "DeepFlow:
+       Large displacement optical flow with deep matching", ICCV 2013.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> img = np.ones((64, 64), np.float32)
+    >>> img[20:44, 30] = 0.0
+    >>> flow_field(img, img, "dis").shape
+    (64, 64, 2)
+    """
+    a = np.clip(np.asarray(filtered_i, np.float32) * 255.0, 0, 255).astype(np.uint8)
+    b = np.clip(np.asarray(filtered_j, np.float32) * 255.0, 0, 255).astype(np.uint8)
+    if method == "dis":
+        flow = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM).calc(a, b, None)
+    elif method == "deepflow":
+        flow = cv2.optflow.createOptFlow_DeepFlow().calc(a, b, None)
+    else:
+        raise ValueError(f"unknown flow {method!r}; the flows are {', '.join(FLOWS[1:])}")
+    return np.asarray(flow, np.float32)
+
+
+def sample_field(field, points):
+    """A dense displacement field sampled bilinearly at points (x, y), float64 (K, 2)."""
+    p = np.asarray(points, np.float64)
+    x, y = p[:, 0].astype(np.float32), p[:, 1].astype(np.float32)
+    fx = _sample(np.ascontiguousarray(field[..., 0]), x, y)
+    fy = _sample(np.ascontiguousarray(field[..., 1]), x, y)
+    return np.stack([fx, fy], 1).astype(np.float64)

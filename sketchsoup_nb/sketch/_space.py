@@ -12,6 +12,7 @@ References
    Graphics Forum 36(8), 2017, sections 3, 4 and 6.
 """
 
+import heapq
 import json
 import zipfile
 import zlib
@@ -28,7 +29,9 @@ from ._blend import PNG_PARAMS, Renderer
 from ._embed import DesignSpace, design_distances
 from ._embed import line_direction as _line_direction
 from ._engine import Engine, RegistrationParams
-from ._warp import DenseInterpolator, Mesh
+from ._preprocess import PAPER_SIZE
+from ._refine import chain_energy, ink_pyramid
+from ._warp import DenseInterpolator, Mesh, compose_fields
 
 FORMAT = "sketchsoup_nb.SketchSpace"
 VERSION = 1
@@ -38,6 +41,14 @@ VERSION = 1
 #: as their headers declare (checked before anything is read: a 600-byte file
 #: can claim terabytes).
 MAX_ARRAY_BYTES, MAX_SPACE_BYTES = 2**31, 2**33
+
+#: Blur (pixels at 500 px) of the ink on which :meth:`SketchSpace.warp_path`
+#: compares chains with the direct warp when the space has no refinement
+#: levels; otherwise the coarsest of ``refine_sigmas``. The direct warp was
+#: refined on the fine levels, where it wins even when it is wrong: on
+#: generated views 30 degrees apart, the fine level (2 px) preferred the
+#: better warp for a third of the pairs, the coarsest (16 px) for three in four.
+CHAIN_SIGMA = 16.0
 
 
 def _check_array_sizes(path):
@@ -155,6 +166,8 @@ class SketchSpace:
         self.params = params
         self.history = history
         self._interp = {}
+        #: Direct fields, ink levels and chosen warp paths (:meth:`warp_path`).
+        self._chains = {}
         self._design = None
         self._renderer = None
 
@@ -225,17 +238,145 @@ class SketchSpace:
             self._interp[i] = DenseInterpolator(self.meshes[i])
         return self._interp[i]
 
-    def warp_field(self, i, j):
+    def warp_field(self, i, j, *, chained=True):
         """Dense displacement ``W_ij(p) - p`` for every pixel p of sketch i.
+
+        Parameters
+        ----------
+        i, j : int
+        chained : bool
+            Use the chain of warps through in-between sketches that
+            :meth:`warp_path` finds, when it aligns the ink of i with the ink
+            of j better than the direct warp (the paper's remedy for far
+            pairs, figure 10). False gives the direct warp of the pair.
 
         Returns
         -------
         float32 (H, W, 2)
             x and y displacement; ``p + field[p]`` is where pixel p of
             sketch i lands in sketch j.
+
+        References
+        ----------
+        .. [1] Arora et al., SketchSoup, 2017, sections 3.4 and 4.1, and
+           figure 10 (a far pair through an in-between sketch).
         """
         i, j = self._check_pair(i, j)
+        if not chained:
+            return self._direct_field(i, j)
+        path = self.warp_path(i, j)
+        field = self._direct_field(path[0], path[1])
+        for a, b in zip(path[1:-1], path[2:], strict=True):
+            field = compose_fields(field, self._direct_field(a, b))
+        return field
+
+    def _direct_field(self, i, j):
         return self.interpolator(i).field(self._warped[i][j])
+
+    def warp_path(self, i, j):
+        """The sketches that :meth:`warp_field` goes through from i to j.
+
+        The candidates are the direct warp, every chain through one other
+        sketch, and the chain along the path of least summed direct image
+        energy (Dijkstra's algorithm over every pair's energy); each is
+        scored by the robust misalignment of the ink of i, carried along
+        the chain, with the ink of j (:func:`chain_energy`, at the finest
+        refinement blur). A chain is used only when its energy is lower
+        than the direct warp's.
+
+        Returns
+        -------
+        tuple of int
+            ``(i, ..., j)``; ``(i, j)`` for the direct warp.
+
+        References
+        ----------
+        .. [1] Arora et al., SketchSoup, 2017, figure 10 and section 3.4.
+        """
+        i, j = self._check_pair(i, j)
+        return self._chain(i, j)[0]
+
+    def warp_energy(self, path):
+        """The image energy of the warp along ``path`` (:func:`chain_energy`).
+
+        Parameters
+        ----------
+        path : sequence of int
+            At least two sketches, consecutive ones different.
+
+        Returns
+        -------
+        float
+            The mean Cauchy loss of the ink of ``path[0]`` carried along the
+            path, against the ink of ``path[-1]``: lower is better aligned.
+        """
+        path = tuple(check_int(s, "path", low=0, high=self.n - 1) for s in path)
+        if len(path) < 2:
+            raise InputError(f"a warp path needs at least two sketches, got {path}")
+        for a, b in zip(path[:-1], path[1:], strict=True):
+            self._check_pair(a, b)
+        fields = [self._cached_field(a, b) for a, b in zip(path[:-1], path[1:], strict=True)]
+        return chain_energy(fields, self._chain_level(path[0]), self._chain_level(path[-1]))
+
+    def _cached_field(self, i, j):
+        key = ("field", i, j)
+        if key not in self._chains:
+            self._chains[key] = self._direct_field(i, j)
+        return self._chains[key]
+
+    def _chain_level(self, s):
+        key = ("level", s)
+        if key not in self._chains:
+            h, w = self.shape
+            sigmas = self.params.refine_sigmas
+            sigma = max(0.7, (sigmas[0] if sigmas else CHAIN_SIGMA) * max(h, w) / PAPER_SIZE)
+            self._chains[key] = ink_pyramid(self.filtered[s], [sigma])[0]
+        return self._chains[key]
+
+    def _chain(self, i, j):
+        key = ("path", i, j)
+        if key not in self._chains:
+            direct = (i, j)
+            best = (self.warp_energy(direct), direct)
+            if self.n > 2:
+                candidates = {(i, k, j) for k in range(self.n) if k not in (i, j)}
+                candidates.add(self._least_energy_path(i, j))
+                candidates.discard(direct)
+                for path in sorted(candidates):
+                    e = self.warp_energy(path)
+                    if e < best[0]:
+                        best = (e, path)
+            self._chains[key] = (best[1], best[0])
+        return self._chains[key]
+
+    def _least_energy_path(self, i, j):
+        """Dijkstra over the direct energies of every pair, from i to j."""
+        n = self.n
+        if ("edges",) not in self._chains:
+            self._chains[("edges",)] = {
+                (a, b): self.warp_energy((a, b)) for a in range(n) for b in range(n) if a != b
+            }
+        edges = self._chains[("edges",)]
+        dist = {i: 0.0}
+        prev = {}
+        heap = [(0.0, i)]
+        done = set()
+        while heap:
+            d, a = heapq.heappop(heap)
+            if a in done:
+                continue
+            done.add(a)
+            if a == j:
+                break
+            for b in range(n):
+                if b != a and b not in done and d + edges[(a, b)] < dist.get(b, np.inf):
+                    dist[b] = d + edges[(a, b)]
+                    prev[b] = a
+                    heapq.heappush(heap, (dist[b], b))
+        path = [j]
+        while path[-1] != i:
+            path.append(prev[path[-1]])
+        return tuple(reversed(path))
 
     def confidence_map(self, i, j):
         """Cycle-consistency score of sketch i's matches into j at every pixel.

@@ -493,3 +493,40 @@ def _one_ring(triangles, n_vertices):
     out = np.full((n_vertices, width), -1, np.int64)
     out[vtx, slot] = t
     return out
+
+
+def compose_fields(first, then):
+    """The dense warp ``then o first``: where ``first`` sends p, ``then`` sends on.
+
+    ``out(p) = first(p) + then(p + first(p))``, with ``then`` sampled
+    bilinearly (replicated past the border).
+
+    Parameters
+    ----------
+    first, then : float32 (H, W, 2)
+        Forward displacements ``W(p) - p`` (:meth:`DenseInterpolator.field`).
+
+    Returns
+    -------
+    float32 (H, W, 2)
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, figure 10 (a far pair registered
+       through an in-between sketch).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> a = np.zeros((8, 8, 2), np.float32); a[..., 0] = 1.0
+    >>> b = np.zeros((8, 8, 2), np.float32); b[..., 1] = 2.0
+    >>> compose_fields(a, b)[3, 3].tolist()
+    [1.0, 2.0]
+    """
+    first = np.asarray(first, np.float32)
+    then = np.asarray(then, np.float32)
+    h, w = first.shape[:2]
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    mx, my = xs + first[..., 0], ys + first[..., 1]
+    moved = cv2.remap(then, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return first + moved

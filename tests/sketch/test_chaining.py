@@ -1,0 +1,102 @@
+"""Far pairs through in-between sketches (issue 18, item 3; SketchSoup figure 10)."""
+
+import numpy as np
+import pytest
+
+import sketchsoup_nb as ss
+from sketchsoup_nb.errors import InputError
+from sketchsoup_nb.sketch import RegistrationParams
+
+
+@pytest.fixture(scope="module")
+def arc():
+    """Six generated views of a car on a 65 to 85 degree arc, their space and ground truth."""
+    data = ss.datasets.synthetic_sketches("car", views=6, seed=0, size=160)
+    return data, ss.register(data.images)
+
+
+def _pairs(n):
+    return [(i, j) for i in range(n) for j in range(n) if i != j]
+
+
+def test_a_chain_is_used_only_when_it_lowers_the_image_energy(arc):
+    data, space = arc
+    chained = 0
+    for i, j in _pairs(space.n):
+        path = space.warp_path(i, j)
+        assert path[0] == i and path[-1] == j and len(set(path)) == len(path)
+        if len(path) > 2:
+            chained += 1
+            assert space.warp_energy(path) < space.warp_energy((i, j))
+        else:
+            np.testing.assert_array_equal(
+                space.warp_field(i, j), space.warp_field(i, j, chained=False)
+            )
+    # Views 45 degrees apart and more are carried through in-between ones.
+    assert chained >= 3
+
+
+def test_chains_bring_far_views_closer_to_the_ground_truth(arc):
+    data, space = arc
+    direct, chained = [], []
+    for i, j in _pairs(space.n):
+        if abs(i - j) >= 2 and len(space.warp_path(i, j)) > 2:
+            c = data.correspondences(i, j)
+            for out, flag in ((direct, False), (chained, True)):
+                field = space.warp_field(i, j, chained=flag)
+                out.append(ss.datasets.endpoint_error(field, c[:, :2], c[:, 2:]))
+    assert len(direct) >= 3
+    assert np.median(chained) < np.median(direct)
+
+
+def test_the_direct_warp_is_the_mesh_warp(arc):
+    _, space = arc
+    field = space.warp_field(0, 3, chained=False)
+    expected = space.interpolator(0).field(space.warped_vertices(0, 3))
+    np.testing.assert_array_equal(field, expected)
+
+
+def test_identical_sketches_need_no_chain():
+    img = ss.datasets.synthetic_sketches("lamp", views=1 + 1, seed=3, size=128).images[0]
+    space = ss.register([img, img.copy(), img.copy()])
+    for i, j in _pairs(3):
+        assert space.warp_path(i, j) == (i, j)
+
+
+def test_a_saved_space_chains_the_same_way(arc, tmp_path):
+    _, space = arc
+    space.save(tmp_path / "s.npz")
+    back = ss.SketchSpace.load(tmp_path / "s.npz")
+    for i, j in [(0, 3), (0, 5), (5, 1), (2, 3)]:
+        assert back.warp_path(i, j) == space.warp_path(i, j)
+        np.testing.assert_array_equal(back.warp_field(i, j), space.warp_field(i, j))
+
+
+def test_bad_paths(arc):
+    _, space = arc
+    for path, needle in (((0,), "at least two"), ((0, 0), "differ"), ((0, 9), "path")):
+        with pytest.raises(InputError, match=needle):
+            space.warp_energy(path)
+
+
+# -- the optical-flow start: off by default, and off changes nothing ---------------------------
+
+
+def test_the_flow_start_is_off_by_default_and_old_files_lack_it(monkeypatch):
+    assert RegistrationParams().flow_start == "none"
+    saved = RegistrationParams().to_dict()
+    del saved["flow_start"]
+    assert RegistrationParams.from_saved(saved) == RegistrationParams()
+    with pytest.raises(InputError, match="flow_start"):
+        RegistrationParams(flow_start="farneback")
+
+
+def test_with_the_flow_start_off_no_flow_is_computed(monkeypatch):
+    from sketchsoup_nb.sketch import _engine
+
+    def refuse(*args):
+        raise AssertionError("flow computed with flow_start='none'")
+
+    monkeypatch.setattr(_engine, "flow_field", refuse)
+    views = ss.datasets.synthetic_sketches("mug", views=2, seed=1, size=96).images
+    ss.register(views)
