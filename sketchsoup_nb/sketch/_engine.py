@@ -42,9 +42,18 @@ from .._progress import Progress
 from .._validate import check_finite, check_int, check_number
 from ..errors import FormatError, InputError
 from ._cycles import MAX_SKETCHES, all_confirmations, improve, scores_from
-from ._match import match_points, patch_descriptors, shape_contexts
+from ._match import consistent_matches, match_points, patch_descriptors, shape_contexts
 from ._preprocess import PAPER_SIZE, preprocess
-from ._refine import FLOWS, flow_field, image_energy, ink_pyramid, refine_dense, sample_field
+from ._refine import (
+    FLOWS,
+    chain_candidates,
+    chain_energy,
+    flow_field,
+    image_energy,
+    ink_pyramid,
+    refine_dense,
+    sample_field,
+)
 from ._warp import DenseInterpolator, MeshWarper, build_mesh, fit_points
 
 __all__ = [
@@ -101,6 +110,11 @@ MISSING_IN_OLD_FILES = {
     "refine_damping": 0.5,
     # Files from before the optical-flow start (issue 18): none.
     "flow_start": "none",
+    # Files from before the chained refinement start (issue 18): off.
+    "refine_from_chain": False,
+    # Files from before the geometric-consistency filter (issue 18): off.
+    "match_filter": 0.0,
+    "refine_matches": True,
 }
 
 
@@ -208,6 +222,20 @@ class RegistrationParams:
         beside the match-warp result, and keep the start that ends with the
         lower image misalignment. "none" (the default) is the pipeline
         without it.
+    refine_from_chain : bool
+        After the refinement, refine each pair again from the composition
+        of the warps along a path through other sketches, when that chain
+        aligns the ink better than the pair's warp (at the coarsest
+        refinement level), and keep it when it ends with the lower image
+        misalignment: an in-between view carries a far pair (figure 10).
+    refine_matches : bool
+        Hold the refinement by the pair's high-quality matches (eq. 3), as
+        the match-warp does; False keeps only the user points.
+    match_filter : float
+        Drop initial matches whose displacement differs from the median of
+        their 8 nearest matched neighbours' by more than this fraction of
+        max(h, w) (:func:`consistent_matches`); 0 (the default) keeps the
+        paper's matches.
 
     Raises
     ------
@@ -252,6 +280,9 @@ class RegistrationParams:
     refine_relax: float = 30.0
     refine_damping: float = 0.005
     flow_start: str = "none"
+    refine_from_chain: bool = False
+    match_filter: float = 0.0
+    refine_matches: bool = True
 
     def __post_init__(self):
         for f in fields(self):
@@ -341,6 +372,7 @@ _CHECKS = {
     "appearance_weight": _number(0.0),
     "outlier_cost": _number(0.0),
     "distance_weight": _number(0.0),
+    "match_filter": _number(0.0, 1.0),
     "image_weight": _number(0.0),
     "refine_relax": _number(1e-9),
     "refine_damping": _number(0.0),
@@ -349,6 +381,8 @@ _CHECKS = {
     "rgf_iterations": _integer(0),
     "prealign": _flag,
     "refine_from_identity": _flag,
+    "refine_from_chain": _flag,
+    "refine_matches": _flag,
     "refine_sigmas": _sigmas,
     "flow_start": _choice(FLOWS),
 }
@@ -843,6 +877,11 @@ class Engine:
             pi = self.positions[i]
             start = _prealign(pi, self.positions[j]) if self.params.prealign else pi
             m = self._match(i, j, start, self._hists[i], rows, cols, 0.0)
+            if self.params.match_filter:
+                tol = self.params.match_filter * max(self.shape)
+                bad = ~consistent_matches(pi, self.positions[j], m.target, tolerance=tol)
+                m.target[bad] = -1
+                m.cost[bad] = 1.0
             m.target[fp] = fq
             m.cost[fp] = 0.0
             self.target[(i, j)], self.cost[(i, j)] = m.target, m.cost
@@ -905,8 +944,10 @@ class Engine:
                 bar.step(stage="re-match")
         if self.params.refine:
             for i, j in pairs:
-                self._refine(i, j)
+                self._refine(i, j, unconstrained=not self.params.refine_matches)
                 bar.step(stage="refine")
+            if self.params.refine_from_chain and self.n > 2:
+                self._refine_from_chains(pairs)
         return stats
 
     def _stats(self, it, n_replaced, pairs):
@@ -949,7 +990,14 @@ class Engine:
             self._levels[s] = (sigmas, ink_pyramid(self.filtered[s], sigmas))
         return self._levels[s]
 
-    def _refine(self, i, j):
+    def _refine(self, i, j, chained=None, *, unconstrained=False):
+        """Refine the warp of (i, j) on the ink, from every start, and keep the best.
+
+        With ``chained`` (vertices of i carried along a chain of warps), refine
+        from that start only, held by the user points alone, and keep it if it
+        beats the present warp. ``unconstrained`` drops the matches from the
+        constraints of the other starts too.
+        """
         p = self.params
         t, sc = self.target[(i, j)], self.scores[(i, j)]
         good = (t >= 0) & (sc >= HIGH_QUALITY)
@@ -964,31 +1012,41 @@ class Engine:
             self._interps[i] = DenseInterpolator(self.meshes[i])
         sigmas, levels_i = self._pyramid(i)
         _, levels_j = self._pyramid(j)
+        if chained is not None or unconstrained:
+            # From a chain, only the user points hold: the pair's own matches
+            # are what the chain is to correct (they pull it back to the
+            # direct warp, within a pixel).
+            user = np.isin(ids, fx) if fx is not None else np.zeros(len(ids), bool)
+            ids, weight = ids[user], weight[user]
         constraints = (ids, self.positions[j][t[ids]], weight)
         # Two starts when the cycle-consistent matches are few (a pair, or
         # sketches that disagree): the match-warp result and no warp at all,
         # which wins when the drawings differ by a small smooth warp and shape
         # context confuses neighbouring strokes. Keep the better fit.
         starts = [(self.warped[(i, j)], 0)]
+        best = None
         matched = t >= 0
         confirmed = float((sc[matched] >= HIGH_QUALITY).mean()) if matched.any() else 0.0
-        if p.refine_from_identity and confirmed < 0.5:
+        if chained is None and p.refine_from_identity and confirmed < 0.5:
             starts.append((self.meshes[i].vertices.copy(), 0))
-        if p.flow_start != "none":
+        if chained is None and p.flow_start != "none":
             flow = flow_field(self.filtered[i], self.filtered[j], p.flow_start)
             rest = self.meshes[i].vertices
             starts.append((rest + sample_field(flow, rest), 0))
-        if fx is not None:
+        click_targets = None if fx is None else self.positions[j][t[fx]]
+        if chained is None and fx is not None:
             # With user points, also the smooth map of the clicks alone
             # (fit_points), refined from the second level on: the clicks
             # already align it coarsely, and the blurriest level can let
             # strokes drawn in one sketch (or hatching) pull a refinement that
             # started right into a wrong fit with a lower coarse energy. The
             # finest level's energy tells which refinement converged.
-            click_targets = self.positions[j][t[fx]]
             clicked = fit_points(self.positions[i][fx], click_targets, self.meshes[i].vertices)
             starts.append((clicked, CLICK_FIRST_LEVEL))
-        best = None
+        if chained is not None:
+            w = self.warped[(i, j)]
+            best = (self._refine_key(i, j, w, fx, click_targets), w)
+            starts = [(chained, 0)]
         for start, first in starts:
             w = refine_dense(
                 self._warpers[i],
@@ -1004,10 +1062,55 @@ class Engine:
                 damping=p.refine_damping,
                 first_level=first,
             )
-            e = image_energy(self._interps[i], w, levels_i[-1], levels_j[-1])
-            # A warp that lets go of a user point loses to one that keeps them.
-            miss = 0.0 if fx is None else float(np.hypot(*(w[fx] - click_targets).T).max())
-            key = (miss > CLICK_TOLERANCE, e)
+            key = self._refine_key(i, j, w, fx, click_targets)
             if best is None or key < best[0]:
                 best = (key, w)
         self.warped[(i, j)] = best[1]
+
+    def _refine_key(self, i, j, warped, fx, click_targets):
+        finest_i, finest_j = self._pyramid(i)[1][-1], self._pyramid(j)[1][-1]
+        e = image_energy(self._interps[i], warped, finest_i, finest_j)
+        # A warp that lets go of a user point loses to one that keeps them.
+        miss = 0.0 if fx is None else float(np.hypot(*(warped[fx] - click_targets).T).max())
+        return (miss > CLICK_TOLERANCE, e)
+
+    def _refine_from_chains(self, pairs):
+        """Refine each pair again from the best chain of warps through other sketches.
+
+        Only for pairs whose best chain (:func:`chain_candidates`, scored by
+        :func:`chain_energy` at the coarsest refinement level) aligns the ink
+        better than the direct warp; the refined chain replaces the warp when
+        its final image energy is lower.
+
+        References
+        ----------
+        .. [1] Arora et al., SketchSoup, 2017, figure 10 (far pairs through an
+           in-between sketch).
+        """
+        n = self.n
+        fields = {}
+        for a in range(n):
+            if a not in self._interps:
+                self._interps[a] = DenseInterpolator(self.meshes[a])
+            for b in range(n):
+                if a != b:
+                    fields[(a, b)] = self._interps[a].field(self.warped[(a, b)])
+        coarse = [self._pyramid(s)[1][0] for s in range(n)]
+
+        def energy(path):
+            steps = [fields[(a, b)] for a, b in zip(path[:-1], path[1:], strict=True)]
+            return chain_energy(steps, coarse[path[0]], coarse[path[-1]])
+
+        edges = {key: energy(key) for key in fields}
+        for i, j in pairs:
+            best, best_path = edges[(i, j)], None
+            for path in chain_candidates(n, i, j, edges):
+                e = energy(path)
+                if e < best:
+                    best, best_path = e, path
+            if best_path is None:
+                continue
+            x = self.meshes[i].vertices.copy()
+            for a, b in zip(best_path[:-1], best_path[1:], strict=True):
+                x = x + sample_field(fields[(a, b)], x)
+            self._refine(i, j, chained=x)

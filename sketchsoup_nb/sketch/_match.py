@@ -143,3 +143,58 @@ def match_points(
     target[rows[r]] = cols[c]
     cost_out[rows[r]] = np.clip(cost[r, c] / outlier_cost, 0.0, 1.0)
     return PairMatch(target, cost_out)
+
+
+def consistent_matches(pos_a, pos_b, target, *, tolerance, neighbours=8):
+    """Which matches move like their neighbours (a local geometric-consistency test).
+
+    Each match's displacement ``q - p`` is compared with the median
+    displacement of the ``neighbours`` nearest other matched points of a; a
+    match farther than ``tolerance`` pixels from it is inconsistent (a
+    shape-context confusion between strokes, which a smooth warp cannot
+    follow).
+
+    Parameters
+    ----------
+    pos_a, pos_b : (Ka, 2), (Kb, 2)
+    target : (Ka,) int
+        Index in b of each point's match, -1 unmatched.
+    tolerance : float
+        In pixels.
+    neighbours : int
+
+    Returns
+    -------
+    bool (Ka,)
+        True for matches that pass (False for unmatched points too).
+
+    References
+    ----------
+    .. [1] M. Leordeanu, M. Hebert, "A Spectral Technique for Correspondence
+       Problems Using Pairwise Constraints", ICCV 2005 (pairwise geometric
+       consistency of matches; this is its local, median form).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> a = np.array([[x, y] for x in range(0, 50, 10) for y in range(0, 50, 10)], float)
+    >>> t = np.arange(25); b = a + 3.0; b[12] += 20.0
+    >>> consistent_matches(a, b, t, tolerance=5.0).sum()
+    np.int64(24)
+    """
+    from scipy.spatial import cKDTree
+
+    pos_a = np.asarray(pos_a, np.float64)
+    pos_b = np.asarray(pos_b, np.float64)
+    target = np.asarray(target)
+    ok = np.zeros(len(pos_a), bool)
+    rows = np.flatnonzero(target >= 0)
+    if len(rows) <= neighbours:
+        ok[rows] = True
+        return ok
+    p = pos_a[rows]
+    d = pos_b[target[rows]] - p
+    _, nb = cKDTree(p).query(p, k=neighbours + 1)
+    local = np.median(d[nb[:, 1:]], axis=1)
+    ok[rows] = np.hypot(*(d - local).T) <= tolerance
+    return ok

@@ -19,6 +19,7 @@ References
    Framework", IJCV 56(3), 2004: Gauss-Newton image alignment.
 """
 
+import heapq
 import weakref
 
 import cv2
@@ -428,3 +429,54 @@ def sample_field(field, points):
     fx = _sample(np.ascontiguousarray(field[..., 0]), x, y)
     fy = _sample(np.ascontiguousarray(field[..., 1]), x, y)
     return np.stack([fx, fy], 1).astype(np.float64)
+
+
+def chain_candidates(n, i, j, edges):
+    """The chains from sketch i to sketch j worth comparing with the direct warp.
+
+    Every chain through one other sketch, and the path of least summed
+    direct energy (Dijkstra's algorithm).
+
+    Parameters
+    ----------
+    n : int
+        Number of sketches.
+    i, j : int
+    edges : dict
+        ``{(a, b): energy}`` of the direct warp of every ordered pair.
+
+    Returns
+    -------
+    list of tuple
+        Paths ``(i, ..., j)`` of three or more sketches, sorted.
+
+    References
+    ----------
+    .. [1] Arora et al., SketchSoup, 2017, figure 10.
+
+    Examples
+    --------
+    >>> e = {(a, b): abs(a - b) ** 2 for a in range(4) for b in range(4) if a != b}
+    >>> chain_candidates(4, 0, 3, e)
+    [(0, 1, 2, 3), (0, 1, 3), (0, 2, 3)]
+    """
+    out = {(i, k, j) for k in range(n) if k not in (i, j)}
+    dist, prev, heap, done = {i: 0.0}, {}, [(0.0, i)], set()
+    while heap:
+        d, a = heapq.heappop(heap)
+        if a in done:
+            continue
+        done.add(a)
+        if a == j:
+            break
+        for b in range(n):
+            if b != a and b not in done and d + edges[(a, b)] < dist.get(b, np.inf):
+                dist[b] = d + edges[(a, b)]
+                prev[b] = a
+                heapq.heappush(heap, (dist[b], b))
+    path = [j]
+    while path[-1] != i:
+        path.append(prev[path[-1]])
+    out.add(tuple(reversed(path)))
+    out.discard((i, j))
+    return sorted(out)

@@ -12,7 +12,6 @@ References
    Graphics Forum 36(8), 2017, sections 3, 4 and 6.
 """
 
-import heapq
 import json
 import zipfile
 import zlib
@@ -30,7 +29,7 @@ from ._embed import DesignSpace, design_distances
 from ._embed import line_direction as _line_direction
 from ._engine import Engine, RegistrationParams
 from ._preprocess import PAPER_SIZE
-from ._refine import chain_energy, ink_pyramid
+from ._refine import chain_candidates, chain_energy, ink_pyramid
 from ._warp import DenseInterpolator, Mesh, compose_fields
 
 FORMAT = "sketchsoup_nb.SketchSpace"
@@ -339,70 +338,21 @@ class SketchSpace:
             direct = (i, j)
             best = (self.warp_energy(direct), direct)
             if self.n > 2:
-                candidates = {(i, k, j) for k in range(self.n) if k not in (i, j)}
-                candidates.add(self._least_energy_path(i, j))
-                candidates.discard(direct)
-                for path in sorted(candidates):
+                edges = self._edges()
+                for path in chain_candidates(self.n, i, j, edges):
                     e = self.warp_energy(path)
                     if e < best[0]:
                         best = (e, path)
             self._chains[key] = (best[1], best[0])
         return self._chains[key]
 
-    def _least_energy_path(self, i, j):
-        """Dijkstra over the direct energies of every pair, from i to j."""
-        n = self.n
+    def _edges(self):
         if ("edges",) not in self._chains:
+            n = self.n
             self._chains[("edges",)] = {
                 (a, b): self.warp_energy((a, b)) for a in range(n) for b in range(n) if a != b
             }
-        edges = self._chains[("edges",)]
-        dist = {i: 0.0}
-        prev = {}
-        heap = [(0.0, i)]
-        done = set()
-        while heap:
-            d, a = heapq.heappop(heap)
-            if a in done:
-                continue
-            done.add(a)
-            if a == j:
-                break
-            for b in range(n):
-                if b != a and b not in done and d + edges[(a, b)] < dist.get(b, np.inf):
-                    dist[b] = d + edges[(a, b)]
-                    prev[b] = a
-                    heapq.heappush(heap, (dist[b], b))
-        path = [j]
-        while path[-1] != i:
-            path.append(prev[path[-1]])
-        return tuple(reversed(path))
-
-    def confidence_map(self, i, j):
-        """Cycle-consistency score of sketch i's matches into j at every pixel.
-
-        The scores of the samples (0 where unmatched) spread to all pixels by
-        linear interpolation over i's mesh (section 4.2, figure 4a); free
-        grid vertices take the score of their nearest sample.
-        """
-        i, j = self._check_pair(i, j)
-        mesh = self.meshes[i]
-        score = np.where(self._target[i][j] >= 0, self._scores[i][j], 0).astype(np.float32)
-        values = score[self._nearest_sample(i)]
-        interp = self.interpolator(i)
-        out = np.einsum("nk,nk->n", interp.weights, values[interp.vertex_index])
-        return out.reshape(mesh.shape).astype(np.float32)
-
-    def _nearest_sample(self, i):
-        """For every vertex of mesh i, the index of the nearest sample (itself for samples)."""
-        key = ("nearest", i)
-        if key not in self._interp:
-            from scipy.spatial import cKDTree
-
-            mesh = self.meshes[i]
-            _, idx = cKDTree(mesh.vertices[: mesh.n_samples]).query(mesh.vertices)
-            self._interp[key] = idx
-        return self._interp[key]
+        return self._chains[("edges",)]
 
     # -- the design space (section 4.3) --------------------------------------------------------
 
