@@ -42,7 +42,7 @@ from .._progress import Progress
 from .._validate import check_finite, check_int, check_number
 from ..errors import FormatError, InputError
 from ._cycles import MAX_SKETCHES, all_confirmations, improve, scores_from
-from ._match import consistent_matches, match_points, patch_descriptors, shape_contexts
+from ._match import match_points, patch_descriptors, shape_contexts
 from ._preprocess import PAPER_SIZE, preprocess
 from ._refine import (
     FLOWS,
@@ -111,9 +111,8 @@ MISSING_IN_OLD_FILES = {
     # Files from before the optical-flow start (issue 18): none.
     "flow_start": "none",
     # Files from before the chained refinement start (issue 18): off.
-    "refine_from_chain": False,
-    # Files from before the geometric-consistency filter (issue 18): off.
-    "match_filter": 0.0,
+    "refine_from_chain": 0,
+    # Files from before the refinement could drop the matches (issue 18).
     "refine_matches": True,
 }
 
@@ -222,20 +221,20 @@ class RegistrationParams:
         beside the match-warp result, and keep the start that ends with the
         lower image misalignment. "none" (the default) is the pipeline
         without it.
-    refine_from_chain : bool
-        After the refinement, refine each pair again from the composition
-        of the warps along a path through other sketches, when that chain
-        aligns the ink better than the pair's warp (at the coarsest
-        refinement level), and keep it when it ends with the lower image
-        misalignment: an in-between view carries a far pair (figure 10).
+    refine_from_chain : int
+        Passes of a second refinement: each pair is refined again from the
+        composition of the warps along a path through other sketches
+        (:func:`chain_candidates`), when that chain aligns the ink better
+        than the pair's warp at the coarsest refinement level, held by the
+        user points only, and the result replaces the warp when it ends with
+        the lower image misalignment: an in-between view carries a far pair
+        (figure 10). 0 (the default) is the pipeline without it.
     refine_matches : bool
         Hold the refinement by the pair's high-quality matches (eq. 3), as
-        the match-warp does; False keeps only the user points.
-    match_filter : float
-        Drop initial matches whose displacement differs from the median of
-        their 8 nearest matched neighbours' by more than this fraction of
-        max(h, w) (:func:`consistent_matches`); 0 (the default) keeps the
-        paper's matches.
+        the match-warp does (the default). False keeps only the user points:
+        on views 15 to 45 degrees apart, the matches held the refinement
+        near wrong warps (median error 6.5, 15 and 25 px at 15, 30 and 45
+        degrees against 4.3, 9.6 and 19 px without them).
 
     Raises
     ------
@@ -280,8 +279,7 @@ class RegistrationParams:
     refine_relax: float = 30.0
     refine_damping: float = 0.005
     flow_start: str = "none"
-    refine_from_chain: bool = False
-    match_filter: float = 0.0
+    refine_from_chain: int = 0
     refine_matches: bool = True
 
     def __post_init__(self):
@@ -372,7 +370,6 @@ _CHECKS = {
     "appearance_weight": _number(0.0),
     "outlier_cost": _number(0.0),
     "distance_weight": _number(0.0),
-    "match_filter": _number(0.0, 1.0),
     "image_weight": _number(0.0),
     "refine_relax": _number(1e-9),
     "refine_damping": _number(0.0),
@@ -381,7 +378,7 @@ _CHECKS = {
     "rgf_iterations": _integer(0),
     "prealign": _flag,
     "refine_from_identity": _flag,
-    "refine_from_chain": _flag,
+    "refine_from_chain": _integer(0, 5),
     "refine_matches": _flag,
     "refine_sigmas": _sigmas,
     "flow_start": _choice(FLOWS),
@@ -877,11 +874,6 @@ class Engine:
             pi = self.positions[i]
             start = _prealign(pi, self.positions[j]) if self.params.prealign else pi
             m = self._match(i, j, start, self._hists[i], rows, cols, 0.0)
-            if self.params.match_filter:
-                tol = self.params.match_filter * max(self.shape)
-                bad = ~consistent_matches(pi, self.positions[j], m.target, tolerance=tol)
-                m.target[bad] = -1
-                m.cost[bad] = 1.0
             m.target[fp] = fq
             m.cost[fp] = 0.0
             self.target[(i, j)], self.cost[(i, j)] = m.target, m.cost
@@ -946,7 +938,7 @@ class Engine:
             for i, j in pairs:
                 self._refine(i, j, unconstrained=not self.params.refine_matches)
                 bar.step(stage="refine")
-            if self.params.refine_from_chain and self.n > 2:
+            for _ in range(self.params.refine_from_chain if self.n > 2 else 0):
                 self._refine_from_chains(pairs)
         return stats
 

@@ -35,7 +35,10 @@ def register(sketches, correspondences=None, *, progress=None, **params):
         max_match_distance=0.1, rgf_sigma_space=4.0, rgf_sigma_color=0.05,
         rgf_iterations=4, prealign=True, refine=10, refine_sigmas=(16.0, 8.0,
         4.0, 2.0), image_weight=3000.0, refine_from_identity=True,
-        refine_relax=30.0, refine_damping=0.005, flow_start="none"``.
+        refine_relax=30.0, refine_damping=0.005, flow_start='none',
+        refine_from_chain=0, refine_matches=True``. On
+        views of one object 15 to 45 degrees apart, ``refine_matches=False,
+        refine_from_chain=1`` halves the error of far pairs (issue 18).
 
     Returns
     -------

@@ -354,6 +354,32 @@ class SketchSpace:
             }
         return self._chains[("edges",)]
 
+    def confidence_map(self, i, j):
+        """Cycle-consistency score of sketch i's matches into j at every pixel.
+
+        The scores of the samples (0 where unmatched) spread to all pixels by
+        linear interpolation over i's mesh (section 4.2, figure 4a); free
+        grid vertices take the score of their nearest sample.
+        """
+        i, j = self._check_pair(i, j)
+        mesh = self.meshes[i]
+        score = np.where(self._target[i][j] >= 0, self._scores[i][j], 0).astype(np.float32)
+        values = score[self._nearest_sample(i)]
+        interp = self.interpolator(i)
+        out = np.einsum("nk,nk->n", interp.weights, values[interp.vertex_index])
+        return out.reshape(mesh.shape).astype(np.float32)
+
+    def _nearest_sample(self, i):
+        """For every vertex of mesh i, the index of the nearest sample (itself for samples)."""
+        key = ("nearest", i)
+        if key not in self._interp:
+            from scipy.spatial import cKDTree
+
+            mesh = self.meshes[i]
+            _, idx = cKDTree(mesh.vertices[: mesh.n_samples]).query(mesh.vertices)
+            self._interp[key] = idx
+        return self._interp[key]
+
     # -- the design space (section 4.3) --------------------------------------------------------
 
     def design_distances(self):

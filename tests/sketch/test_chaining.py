@@ -6,6 +6,8 @@ import pytest
 import sketchsoup_nb as ss
 from sketchsoup_nb.errors import InputError
 from sketchsoup_nb.sketch import RegistrationParams
+from sketchsoup_nb.sketch._preprocess import PAPER_SIZE
+from sketchsoup_nb.sketch._refine import image_energy, ink_pyramid
 
 
 @pytest.fixture(scope="module")
@@ -100,3 +102,49 @@ def test_with_the_flow_start_off_no_flow_is_computed(monkeypatch):
     monkeypatch.setattr(_engine, "flow_field", refuse)
     views = ss.datasets.synthetic_sketches("mug", views=2, seed=1, size=96).images
     ss.register(views)
+
+
+# -- refining from chains, and from optical flow: a start is kept only when it is better ------
+
+
+def _fine_energy(space, i, j):
+    """The image energy the engine chooses between refined starts by (its finest level)."""
+    h, w = space.shape
+    sigma = max(0.7, space.params.refine_sigmas[-1] * max(h, w) / PAPER_SIZE)
+    level_i, level_j = (ink_pyramid(space.filtered[s], [sigma])[0] for s in (i, j))
+    return image_energy(space.interpolator(i), space.warped_vertices(i, j), level_i, level_j)
+
+
+@pytest.fixture(scope="module")
+def arc_refined(arc):
+    data, _ = arc
+    return ss.register(data.images[:4], refine_from_chain=1)
+
+
+def test_refining_from_chains_only_replaces_warps_by_better_aligned_ones(arc, arc_refined):
+    data, _ = arc
+    plain = ss.register(data.images[:4])
+    replaced = 0
+    for i, j in _pairs(4):
+        before, after = _fine_energy(plain, i, j), _fine_energy(arc_refined, i, j)
+        assert after <= before + 1e-9
+        replaced += after < before
+    assert replaced >= 2
+
+
+def test_three_views_together_give_a_better_outer_pair_than_the_pair_alone(arc):
+    data, _ = arc
+    c = data.correspondences(0, 2)
+    pair = ss.register([data.images[0], data.images[2]])
+    three = ss.register([data.images[k] for k in (0, 1, 2)], refine_from_chain=1)
+    alone = ss.datasets.endpoint_error(pair.warp_field(0, 1), c[:, :2], c[:, 2:])
+    joint = ss.datasets.endpoint_error(three.warp_field(0, 2), c[:, :2], c[:, 2:])
+    assert joint < alone
+
+
+def test_a_flow_start_is_kept_only_when_it_ends_better_aligned():
+    views = ss.datasets.synthetic_sketches("mug", views=2, seed=1, size=96).images
+    plain = ss.register(views, refine=2)
+    flow = ss.register(views, refine=2, flow_start="dis")
+    for i, j in _pairs(2):
+        assert _fine_energy(flow, i, j) <= _fine_energy(plain, i, j) + 1e-9

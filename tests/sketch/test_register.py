@@ -168,3 +168,26 @@ def test_four_exact_clicks_beat_their_affine_fit_on_real_shoes(shared, k):
     ours, fit = _check_clicks_help(pair, pair.clicks())
     assert ours < fit
     assert ours < 2.0
+
+
+# -- issue 18: the new options are off by default, and off changes nothing ---------------------
+
+#: Mean |W_ij(v) - v| over the mesh vertices of each pair of ``views``, as
+#: register() gave it before the options of issue 18 (commit d871f1e).
+BEFORE_ISSUE_18 = {
+    (0, 1): 20.222207,
+    (0, 2): 17.26028,
+    (1, 0): 17.875976,
+    (1, 2): 14.53604,
+    (2, 0): 15.183958,
+    (2, 1): 12.377118,
+}
+
+
+def test_with_the_new_options_off_registration_is_as_before(views):
+    sp = register(views, flow_start="none", refine_from_chain=0, refine_matches=True)
+    for (i, j), before in BEFORE_ISSUE_18.items():
+        moved = sp.warped_vertices(i, j) - sp.meshes[i].vertices
+        assert float(np.abs(moved).mean()) == pytest.approx(before, abs=1e-3)
+    p = ss.sketch.RegistrationParams()
+    assert (p.flow_start, p.refine_from_chain, p.refine_matches) == ("none", 0, True)
