@@ -33,6 +33,8 @@ OLD_DEFAULTS = {
     "refine_damping": 0.005,
 }
 
+#: The options issue 18 added, at their defaults (off: the pipeline as before).
+ISSUE_18 = {"flow_start": "none", "refine_from_chain": 0, "refine_matches": True}
 QUICK = {"iterations": 1, "refine": 1}
 
 
@@ -69,8 +71,8 @@ def _copy(space):
 
 def test_defaults_are_registers_old_defaults():
     p = RegistrationParams()
-    assert p.to_dict() == OLD_DEFAULTS
-    assert RegistrationParams.names() == tuple(OLD_DEFAULTS)
+    assert p.to_dict() == OLD_DEFAULTS | ISSUE_18
+    assert RegistrationParams.names() == tuple(OLD_DEFAULTS | ISSUE_18)
 
 
 def test_register_documents_every_parameter_with_its_default():
@@ -250,7 +252,7 @@ def test_missing_keys_are_stated():
         "refine_from_identity": True,
         "refine_relax": 1.0,
         "refine_damping": 0.5,
-    }
+    } | ISSUE_18
 
 
 def test_a_space_saved_by_the_old_code_loads_with_its_values(base, tmp_path):
@@ -262,7 +264,7 @@ def test_a_space_saved_by_the_old_code_loads_with_its_values(base, tmp_path):
     _rewrite_params(path, old)
     p = SketchSpace.load(path).params
     assert isinstance(p, RegistrationParams)
-    assert p.to_dict() == old
+    assert p.to_dict() == old | ISSUE_18
     assert p.refine_relax == 7.0 and p.refine_sigmas == (8.0, 2.0)
 
 
