@@ -323,7 +323,7 @@ def image_energy(interp, warped, level_i, level_j, *, support=0.05, c=0.15):
     return float(np.mean(np.log1p((r / c) ** 2)))
 
 
-def chain_energy(fields, level_first, level_last, *, support=0.05, c=0.15):
+def chain_energy(fields, level_first, level_last, *, support=0.05, c=0.15, step=1):
     """:func:`image_energy` of a chain of dense warps, composed at the ink of the first sketch.
 
     The ink pixels p of the first sketch are carried through each warp in
@@ -340,6 +340,8 @@ def chain_energy(fields, level_first, level_last, *, support=0.05, c=0.15):
         :func:`ink_pyramid` levels of the first and the last sketch.
     support, c : float
         As for :func:`image_energy`.
+    step : int
+        Use every ``step``-th pixel in each direction (speed, on blurred ink).
 
     Returns
     -------
@@ -363,7 +365,12 @@ def chain_energy(fields, level_first, level_last, *, support=0.05, c=0.15):
     0.0
     """
     ink_i, ink_j = level_first[0], level_last[0]
-    flat = np.flatnonzero(ink_i.ravel() > support)
+    mask = ink_i > support
+    if step > 1:
+        sub = np.zeros_like(mask)
+        sub[::step, ::step] = True
+        mask &= sub
+    flat = np.flatnonzero(mask)
     if len(flat) == 0:
         return 0.0
     w = ink_i.shape[1]

@@ -315,7 +315,8 @@ class SketchSpace:
         for a, b in zip(path[:-1], path[1:], strict=True):
             self._check_pair(a, b)
         fields = [self._cached_field(a, b) for a, b in zip(path[:-1], path[1:], strict=True)]
-        return chain_energy(fields, self._chain_level(path[0]), self._chain_level(path[-1]))
+        first, last = self._chain_level(path[0]), self._chain_level(path[-1])
+        return chain_energy(fields, first[0], last[0], step=first[1])
 
     def _cached_field(self, i, j):
         key = ("field", i, j)
@@ -329,7 +330,8 @@ class SketchSpace:
             h, w = self.shape
             sigmas = self.params.refine_sigmas
             sigma = max(0.7, (sigmas[0] if sigmas else CHAIN_SIGMA) * max(h, w) / PAPER_SIZE)
-            self._chains[key] = ink_pyramid(self.filtered[s], [sigma])[0]
+            # Every (sigma / 2)-th pixel, as the refinement samples its levels.
+            self._chains[key] = (ink_pyramid(self.filtered[s], [sigma])[0], max(1, int(sigma / 2)))
         return self._chains[key]
 
     def _chain(self, i, j):
