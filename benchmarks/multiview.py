@@ -37,6 +37,7 @@ ground-truth points where the warp puts them, coloured by their error.
 """
 
 import argparse
+import ast
 import sys
 import time
 from pathlib import Path
@@ -126,8 +127,11 @@ def off_curve(field, c):
     return float(np.median(cKDTree(c[:, 2:]).query(moved)[0]))
 
 
-def run_object(kind, seed, step):
-    """Errors of every method on one object's pair (0, 1) and its outer pair (0, 2)."""
+def run_object(kind, seed, step, options=None):
+    """Errors of every method on one object's pair (0, 1) and its outer pair (0, 2).
+
+    ``options`` are keywords of ``ss.register`` for "ours" (default: none)."""
+    options = options or {}
     data = synthetic_sketches(kind, views=3, size=SIZE, view_step=step, seed=seed)
     im = data.images
     c01 = data.correspondences(0, 1)
@@ -138,7 +142,7 @@ def run_object(kind, seed, step):
     if deep is not None:
         fields["DeepFlow"] = deep
     t0 = time.perf_counter()
-    pair = ss.register([im[0], im[1]])
+    pair = ss.register([im[0], im[1]], **options)
     seconds = time.perf_counter() - t0
     fields["ours"] = pair.warp_field(0, 1)
     errs = {name: endpoint_error(f, c01[:, :2], c01[:, 2:]) for name, f in fields.items()}
@@ -146,8 +150,8 @@ def run_object(kind, seed, step):
         errs[f"{name} off-curve"] = off_curve(fields[name], c01)
     errs["floor"] = data.smooth_warp_floor(0, 1)
     errs["floor (60 fitted)"] = data.smooth_warp_floor(0, 1, fit=60)
-    three = ss.register(im)
-    alone = ss.register([im[0], im[2]])
+    three = ss.register(im, **options)
+    alone = ss.register([im[0], im[2]], **options)
     errs["outer, three views"] = endpoint_error(three.warp_field(0, 2), c02[:, :2], c02[:, 2:])
     errs["outer, pair alone"] = endpoint_error(alone.warp_field(0, 1), c02[:, :2], c02[:, 2:])
     errs["outer identity"] = endpoint_error(zero, c02[:, :2], c02[:, 2:])
@@ -236,7 +240,19 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="2 objects per step instead of 8")
     ap.add_argument("--write", action="store_true", help="put the table in RESULTS.md")
     ap.add_argument("--steps", type=int, nargs="+", default=list(STEPS))
+    ap.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a keyword of ss.register for 'ours' (repeatable), e.g. refine_from_chain=1",
+    )
     args = ap.parse_args(argv)
+    options = {}
+    for item in args.option:
+        key, _, value = item.partition("=")
+        options[key] = ast.literal_eval(value)
+    tag = ", ".join(f"{k}={v!r}" for k, v in options.items())
     _check_convention()
     objects = QUICK_OBJECTS if args.quick else OBJECTS
     methods = [m for m in METHODS if m != "DeepFlow" or _DEEP is not None]
@@ -251,7 +267,7 @@ def main(argv=None):
     for step in args.steps:
         rows, seconds, shown = [], [], []
         for kind, seed in objects:
-            errs, sec, panel = run_object(kind, seed, step)
+            errs, sec, panel = run_object(kind, seed, step, options)
             rows.append(errs)
             seconds.append(sec)
             shown.append((f"{kind} {seed}", panel))
@@ -274,16 +290,18 @@ def main(argv=None):
             f"| {np.median(seconds):.1f} |"
         )
         print(lines[-1], flush=True)
-        figure(step, shown, ROOT / "benchmarks" / f"multiview_{step}.png")
+        suffix = "" if not options else "_options"
+        figure(step, shown, ROOT / "benchmarks" / f"multiview_{step}{suffix}.png")
     print("\n".join(lines))
     if args.write:
         from registration import _write_section
 
         command = "python benchmarks/multiview.py" + (" --quick" if args.quick else "")
+        command += "".join(f" --option {k}={v!r}" for k, v in options.items())
         names = ", ".join(f"{k} {s}" for k, s in objects)
         text = "\n".join(
             [
-                "## multiview (issue 18)",
+                "## multiview (issue 18)" + (f", ss.register({tag})" if tag else ""),
                 "",
                 f"`PYTHONPATH=$PWD {command} --write` ({time.strftime('%Y-%m-%d')}, 2 cores). "
                 f"{len(objects)} objects per step ({names}), "
@@ -319,7 +337,7 @@ def main(argv=None):
                 "",
             ]
         )
-        _write_section(ROOT / "benchmarks" / "RESULTS.md", "multiview (issue 18)", text)
+        _write_section(ROOT / "benchmarks" / "RESULTS.md", text.splitlines()[0][3:], text)
     return 0
 
 

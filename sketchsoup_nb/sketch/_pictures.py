@@ -61,14 +61,25 @@ def match_picture(space, i, j, *, scale=2, max_lines=600):
     return canvas
 
 
-def warped_sketch(space, i, j):
-    """Sketch i moved by its warp W_ij onto the shape of sketch j (float32 grey)."""
-    return forward_warp(space.images[i], space.warp_field(i, j))
+def warped_sketch(space, i, j, *, chained=True):
+    """Sketch i moved by its warp W_ij onto the shape of sketch j (float32 grey).
+
+    ``chained=False`` uses the direct warp of the pair, never a chain
+    (:meth:`SketchSpace.warp_field`). A chain is drawn step by step, the
+    picture moved by each direct warp in turn: each of those inverts
+    cleanly, while their composition can fold where strokes at different
+    depths cross, and inverting it there would scatter ink.
+    """
+    path = space.warp_path(i, j) if chained else (i, j)
+    image = space.images[i]
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        image = forward_warp(image, space.warp_field(a, b, chained=False))
+    return image
 
 
-def overlay_picture(space, i, j):
+def overlay_picture(space, i, j, *, chained=True):
     """Sketch j in grey under sketch i warped onto it in blue: aligned strokes coincide."""
-    warped = warped_sketch(space, i, j)
+    warped = warped_sketch(space, i, j, chained=chained)
     base = _grey_rgb(space.images[j], OVERLAY_FADE)
     ink = np.clip(1.0 - warped, 0, 1)[..., None]
     blue = np.array(OVERLAY_WARPED, np.float32)

@@ -279,9 +279,9 @@ class SketchSpace:
         sketch, and the chain along the path of least summed direct image
         energy (Dijkstra's algorithm over every pair's energy); each is
         scored by the robust misalignment of the ink of i, carried along
-        the chain, with the ink of j (:func:`chain_energy`, at the finest
-        refinement blur). A chain is used only when its energy is lower
-        than the direct warp's.
+        the chain, with the ink of j (:func:`chain_energy`, at the coarsest
+        refinement blur, see :data:`CHAIN_SIGMA`). A chain is used only when
+        its energy is lower than the direct warp's.
 
         Returns
         -------

@@ -1,5 +1,6 @@
 """Far pairs through in-between sketches (issue 18, item 3; SketchSoup figure 10)."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -148,3 +149,30 @@ def test_a_flow_start_is_kept_only_when_it_ends_better_aligned():
     flow = ss.register(views, refine=2, flow_start="dis")
     for i, j in _pairs(2):
         assert _fine_energy(flow, i, j) <= _fine_energy(plain, i, j) + 1e-9
+
+
+def test_a_chained_warp_is_drawn_without_scattered_ink(arc):
+    # Inverting the composed field scattered ink far from the target where the
+    # composition folds (up to 9 % of the ink here); the picture is now moved by
+    # each direct warp in turn, and strays no more than the direct warp does.
+    from sketchsoup_nb._fields import forward_warp
+    from sketchsoup_nb.sketch import warped_sketch
+
+    data, space = arc
+
+    def stray(image, j):
+        moved = image < 0.6
+        target = (space.images[j] < 0.6).astype(np.uint8)
+        far = cv2.distanceTransform(1 - target, cv2.DIST_L2, 3) > 15
+        return (moved & far).sum() / max(moved.sum(), 1)
+
+    pairs = [(i, j) for i in range(space.n) for j in range(space.n) if i != j]
+    chained = [(i, j) for i, j in pairs if len(space.warp_path(i, j)) > 2]
+    assert chained
+    now, inverted = [], []
+    for i, j in chained:
+        now.append(stray(warped_sketch(space, i, j), j))
+        inverted.append(stray(forward_warp(space.images[i], space.warp_field(i, j)), j))
+        direct = stray(warped_sketch(space, i, j, chained=False), j)
+        assert now[-1] <= direct + 0.01, (i, j, space.warp_path(i, j), now[-1], direct)
+    assert sum(now) < 0.6 * sum(inverted)
