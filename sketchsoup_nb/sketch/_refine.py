@@ -87,12 +87,7 @@ class _Pattern:
     products land in the sparse normal matrix."""
 
     def __init__(self, interp, ink_i, support, step):
-        mask = ink_i > support
-        if step > 1:
-            sub = np.zeros_like(mask)
-            sub[::step, ::step] = True
-            mask &= sub
-        flat = np.flatnonzero(mask)
+        flat = _ink_pixels(ink_i, support, step)
         self.ink = ink_i
         self.value = ink_i.ravel()[flat].astype(np.float64)
         self.n = len(flat)
@@ -323,6 +318,16 @@ def image_energy(interp, warped, level_i, level_j, *, support=0.05, c=0.15):
     return float(np.mean(np.log1p((r / c) ** 2)))
 
 
+def _ink_pixels(ink, support, step):
+    """Flat indices of the pixels with ink over ``support``, every ``step``-th row and column."""
+    mask = ink > support
+    if step > 1:
+        sub = np.zeros_like(mask)
+        sub[::step, ::step] = True
+        mask &= sub
+    return np.flatnonzero(mask)
+
+
 def chain_energy(fields, level_first, level_last, *, support=0.05, c=0.15, step=1):
     """:func:`image_energy` of a chain of dense warps, composed at the ink of the first sketch.
 
@@ -365,12 +370,7 @@ def chain_energy(fields, level_first, level_last, *, support=0.05, c=0.15, step=
     0.0
     """
     ink_i, ink_j = level_first[0], level_last[0]
-    mask = ink_i > support
-    if step > 1:
-        sub = np.zeros_like(mask)
-        sub[::step, ::step] = True
-        mask &= sub
-    flat = np.flatnonzero(mask)
+    flat = _ink_pixels(ink_i, support, step)
     if len(flat) == 0:
         return 0.0
     w = ink_i.shape[1]
