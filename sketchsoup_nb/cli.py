@@ -206,7 +206,14 @@ def cmd_register(args):
     sketches = io.load_sketches(source, size=args.size)
     t0 = time.perf_counter()
     with _progress("register", quiet=args.quiet) as bar:
-        space = register(sketches, args.correspondences, progress=bar)
+        space = register(
+            sketches,
+            args.correspondences,
+            progress=bar,
+            refine_from_chain=args.refine_from_chain,
+            refine_matches=not args.no_refine_matches,
+            flow_start=args.flow_start,
+        )
     space.save(args.out)
     mean = space.history[-1]["mean_score"] if space.history else 0.0
     print(
@@ -907,6 +914,25 @@ def build_parser():
     p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     p.add_argument("--correspondences", help="JSON file of user correspondences (the picker's)")
     p.add_argument("--size", type=int, help="longest side of the common canvas in pixels")
+    p.add_argument(
+        "--refine-from-chain",
+        type=int,
+        default=0,
+        metavar="N",
+        help="refine each pair N more times from its best chain of warps through other "
+        "sketches, kept only when better aligned (off by default; 1 helps far views)",
+    )
+    p.add_argument(
+        "--no-refine-matches",
+        action="store_true",
+        help="hold the final refinement by your correspondences only, not the matches",
+    )
+    p.add_argument(
+        "--flow-start",
+        choices=("none", "dis", "deepflow"),
+        default="none",
+        help="also start the refinement from optical flow; the better aligned result is kept",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_register)
 

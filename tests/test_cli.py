@@ -122,6 +122,24 @@ def test_register_writes_a_space_that_loads(tmp_path):
         assert np.hypot(p[:, 0] - x, p[:, 1] - y).min() < 1e-3
 
 
+def test_register_takes_the_far_view_options(tmp_path):
+    # Issue 18: the chain refinement and the flow start, from the command line too.
+    data = ss.datasets.synthetic_sketches("car", views=3, seed=1, size=128, view_step=20)
+    data.save(tmp_path / "car")
+    out = tmp_path / "space.npz"
+    options = ["--refine-from-chain", "1", "--no-refine-matches", "--flow-start", "dis"]
+    assert (
+        cli.main(["register", str(tmp_path / "car"), "--out", str(out), "--quiet", *options]) == 0
+    )
+    params = ss.SketchSpace.load(out).params
+    assert params.refine_from_chain == 1 and not params.refine_matches
+    assert params.flow_start == "dis"
+    r = run(
+        "register", str(tmp_path / "car"), "--out", str(tmp_path / "b.npz"), "--flow-start", "x"
+    )
+    assert r.returncode == 2 and "--flow-start" in r.stderr
+
+
 def test_register_bad_input_is_one_line(tmp_path):
     (tmp_path / "empty").mkdir()
     r = run("register", str(tmp_path / "empty"), "--out", str(tmp_path / "s.npz"), "--quiet")
