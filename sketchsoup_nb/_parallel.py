@@ -59,7 +59,7 @@ CONNECT_TIMEOUT = 10.0
 #: A scheduler address: a protocol, then host:port (``tcp://10.0.0.5:8786``,
 #: ``tls://[::1]:8786``), or ``inproc://...`` for an in-process cluster.
 _ADDRESS = re.compile(
-    r"^(?:(?:tcp|tls|ucx|ws|wss)://(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9.-]+):[0-9]{1,5}"
+    r"^(?:(?:tcp|tls|ucx|ws|wss)://(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9.-]+):(?P<port>[0-9]{1,5})"
     r"|inproc://\S+)/?$"
 )
 
@@ -77,11 +77,8 @@ def _check_address(text):
     sketchsoup_nb.errors.InputError: scheduler 'garbage' is not a Dask scheduler address; ...
     """
     address = text.strip()
-    if not _ADDRESS.match(address) or (
-        "://" in address
-        and address.split("://")[0] != "inproc"
-        and not 0 < int(address.rstrip("/").rsplit(":", 1)[1]) < 65536
-    ):
+    match = _ADDRESS.match(address)
+    if not match or (match["port"] is not None and not 0 < int(match["port"]) < 65536):
         raise InputError(
             f"scheduler {text!r} is not a Dask scheduler address; give tcp://host:port "
             "(e.g. tcp://10.0.0.5:8786)"

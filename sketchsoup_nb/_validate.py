@@ -17,7 +17,6 @@ from .errors import InputError
 __all__ = [
     "MAX_PIXELS",
     "check_array_image",
-    "check_image_shape",
     "check_choice",
     "check_finite",
     "check_int",
@@ -143,7 +142,7 @@ def check_finite(array, name):
     return array
 
 
-def check_image_shape(image, name, *, min_side=8, max_pixels=None):
+def _check_image_shape(image, name, *, min_side=8, max_pixels=None):
     """Check an image array's shape: (H, W), (H, W, 3) or (H, W, 4), within the size limits.
 
     Returns the array, an (H, W, 1) one as (H, W).
@@ -182,7 +181,7 @@ def check_array_image(image, name, *, min_side=8, max_pixels=None):
             raise InputError(f"{name} is not an image array: {exc}") from None
     if image.dtype == object or image.dtype.kind not in "biuf":
         raise InputError(f"{name} must be a numeric image array, got dtype {image.dtype}")
-    image = check_image_shape(image, name, min_side=min_side, max_pixels=max_pixels)
+    image = _check_image_shape(image, name, min_side=min_side, max_pixels=max_pixels)
     if image.dtype == bool:
         return image.astype(np.float32)
     if image.dtype.kind in "iu":

@@ -261,16 +261,13 @@ class SketchSpace:
            figure 10 (a far pair through an in-between sketch).
         """
         i, j = self._check_pair(i, j)
-        if not chained:
-            return self._direct_field(i, j)
-        path = self.warp_path(i, j)
-        field = self._direct_field(path[0], path[1])
+        path = self.warp_path(i, j) if chained else (i, j)
+        # The direct fields were computed (and kept) when the paths were chosen;
+        # the caller gets its own array, never the kept one.
+        field = self._cached_field(path[0], path[1]).copy()
         for a, b in zip(path[1:-1], path[2:], strict=True):
-            field = compose_fields(field, self._direct_field(a, b))
+            field = compose_fields(field, self._cached_field(a, b))
         return field
-
-    def _direct_field(self, i, j):
-        return self.interpolator(i).field(self._warped[i][j])
 
     def warp_path(self, i, j):
         """The sketches that :meth:`warp_field` goes through from i to j.
@@ -321,7 +318,7 @@ class SketchSpace:
     def _cached_field(self, i, j):
         key = ("field", i, j)
         if key not in self._chains:
-            self._chains[key] = self._direct_field(i, j)
+            self._chains[key] = self.interpolator(i).field(self._warped[i][j])
         return self._chains[key]
 
     def _chain_level(self, s):
